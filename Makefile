@@ -1,0 +1,40 @@
+# gaitflow: `make run` and `make test` are the whole set-up (fresh machine with Python 3.11).
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   := .venv
+BIN    := $(VENV)/bin
+CORES  ?= 2
+export OMP_NUM_THREADS := 1
+export OPENBLAS_NUM_THREADS := 1
+export MKL_NUM_THREADS := 1
+
+.PHONY: setup setup-test run test bench clean
+
+$(BIN)/python:
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+
+# Pinned runtime requirements + the package itself (editable, so workflow/ edits take effect).
+$(VENV)/.stamp-run: $(BIN)/python envs/requirements.txt pyproject.toml
+	$(BIN)/python -m pip install --quiet -r envs/requirements.txt
+	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $@
+
+# Test-only requirements (OpenSim is the independent reference, never a gaitflow dependency).
+$(VENV)/.stamp-test: $(VENV)/.stamp-run envs/requirements-test.txt
+	$(BIN)/python -m pip install --quiet -r envs/requirements-test.txt
+	touch $@
+
+setup: $(VENV)/.stamp-run
+setup-test: $(VENV)/.stamp-test
+
+run: setup
+	$(BIN)/snakemake --profile profiles/default --cores $(CORES)
+
+test: setup-test
+	$(BIN)/python -m pytest tests
+
+bench: setup-test
+	$(BIN)/python -m pytest tests/benchmarks -q
+
+clean:
+	rm -rf results logs benchmarks .snakemake

@@ -1,0 +1,48 @@
+# gaitflow: gait-lab recordings + OpenSim models -> dynamically consistent simulations,
+# inverse optimal control and muscle-force estimates. `snakemake` runs `all` on the quick
+# default config; `snakemake --configfile config/full.yaml` runs the full-size studies.
+
+from pathlib import Path
+import sys
+
+from snakemake.utils import min_version
+
+min_version("9.0")
+
+
+configfile: "config/config.yaml"
+
+
+# The library lives in workflow/gaitflow (installed with `pip install -e .`); the path is added
+# too so that a plain checkout parses.
+sys.path.insert(0, str(Path(workflow.basedir) / "workflow"))
+
+from gaitflow.config import read_subject_sheet, validate_config
+
+# Validate before any job: a bad config or sheet stops here naming the key/row and rule.
+_validated = validate_config(config, Path(workflow.basedir) / "workflow/schemas/config.schema.yaml")
+config.clear()
+config.update(_validated)
+SHEET = read_subject_sheet(
+    config["subjects"],
+    Path(workflow.basedir) / "workflow/schemas/subjects.schema.yaml",
+    base_dir=Path(workflow.basedir),
+)
+
+
+include: "rules/common.smk"
+include: "rules/preprocess.smk"
+include: "rules/model.smk"
+include: "rules/kinematics.smk"
+include: "rules/collocation.smk"
+include: "rules/ioc.smk"
+include: "rules/force_sharing.smk"
+include: "rules/report.smk"
+
+
+rule all:
+    default_target: True
+    input:
+        rules.tracking_formulations.input,
+        rules.force_sharing.input,
+        rules.adaptive_ioc.input,

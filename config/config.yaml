@@ -1,0 +1,47 @@
+# gaitflow default configuration: the quick preset that `make run` uses.
+# Every study runs at reduced size on the shipped data; config/full.yaml runs the published sizes.
+# Validated against workflow/schemas/config.schema.yaml (defaults are filled in from there).
+
+subjects: config/subjects.tsv
+
+preprocess:
+  rate_hz: 100.0              # common time base of trial.parquet (Hz)
+  markers:
+    lowpass_hz: 6.0           # zero-lag Butterworth cut-off (Hz); null = no filtering
+    order: 4
+    max_gap_s: 0.1            # longest marker gap filled by cubic spline (s); longer is an error
+    edge_gaps: trim           # leading/trailing gaps: 'error' or 'trim' the trial to where all markers exist
+  grf:
+    lowpass_hz: 6.0
+    order: 4
+    contact_threshold_n: 20.0 # below this vertical force a plate is unloaded: force 0, COP held
+  emg:
+    lowpass_hz: null          # shipped EMG is already an envelope
+    order: 4
+  coordinates:                # from an earlier IK (subjects without markers)
+    lowpass_hz: null          # inverse dynamics filters coordinates itself
+    order: 4
+  c3d:
+    lab_frame: z_up           # C3D lab frame (x forward, y left, z up) -> OpenSim (y up, z right)
+  events:
+    threshold_n: 20.0         # vertical GRF threshold for heel strike / toe off (N)
+    min_contact_s: 0.1
+    min_swing_s: 0.1
+  cycles:
+    side: r                   # cycles run from heel strike to heel strike of this foot
+    n_points: 101             # samples per normalised cycle (0..100 %)
+
+studies:
+  tracking_formulations:
+    enabled: true
+  force_sharing:
+    enabled: true
+  adaptive_ioc:
+    enabled: true
+
+solver:
+  ipopt:
+    tol: 1.0e-6
+    max_iter: 3000
+    linear_solver: mumps
+    mu_strategy: adaptive

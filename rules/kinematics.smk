@@ -1,0 +1,1 @@
+# Stage: kinematics. Rules arrive with their issue (see README, 'Status').

@@ -1,0 +1,1 @@
+# Stage: model. Rules arrive with their issue (see README, 'Status').

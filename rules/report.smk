@@ -1,0 +1,1 @@
+# Stage: report. Rules arrive with their issue (see README, 'Status').

@@ -1,0 +1,263 @@
+"""Configuration and subject sheet: loading, JSON-Schema validation, defaults.
+
+The Snakefile calls these before any job is scheduled, so a bad config or sheet stops the
+workflow with a message naming the key (or the sheet's row and column) and the schema rule
+that was broken. The library never imports Snakemake; it validates with ``jsonschema``
+(the same Draft 2020-12 validator and default-filling that ``snakemake.utils.validate``
+uses) so the messages can name rows and rules precisely.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jsonschema
+import yaml
+from jsonschema import Draft202012Validator, validators
+
+from gaitflow.errors import DataError
+
+__all__ = [
+    "SUBJECT_FILE_COLUMNS",
+    "SubjectSheet",
+    "load_yaml",
+    "read_subject_sheet",
+    "validate_config",
+]
+
+#: Sheet columns that name input files (paths relative to the workflow directory).
+SUBJECT_FILE_COLUMNS = (
+    "model_file",
+    "markers_file",
+    "grf_file",
+    "external_loads_file",
+    "emg_file",
+    "coordinates_file",
+    "static_file",
+)
+
+_TRUE = {"yes", "true", "1", "y"}
+_FALSE = {"no", "false", "0", "n"}
+
+
+def load_yaml(path: str | Path) -> Any:
+    """Read a YAML file; a syntax error becomes a DataError with line and column."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise DataError(f"cannot read file ({exc.strerror})", path=path) from exc
+    try:
+        return yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark
+        line = None if mark is None else mark.line + 1
+        col = None if mark is None else mark.column + 1
+        raise DataError(f"invalid YAML: {exc.problem}", path=path, line=line, column=col) from exc
+
+
+def _validator_with_defaults(schema: Mapping[str, Any]) -> Draft202012Validator:
+    """Draft 2020-12 validator that fills ``default`` values while validating."""
+    validate_properties = Draft202012Validator.VALIDATORS["properties"]
+
+    def set_defaults(validator, properties, instance, sub_schema):  # noqa: ANN001 - jsonschema hook
+        if isinstance(instance, dict):
+            for name, prop in properties.items():
+                if "default" in prop:
+                    instance.setdefault(name, copy.deepcopy(prop["default"]))
+        yield from validate_properties(validator, properties, instance, sub_schema)
+
+    cls = validators.extend(Draft202012Validator, {"properties": set_defaults})
+    return cls(schema)
+
+
+def _key_path(error: jsonschema.ValidationError) -> str:
+    parts = [str(p) for p in error.absolute_path]
+    if error.validator == "required":
+        missing = error.message.split("'")[1] if "'" in error.message else "?"
+        parts.append(missing)
+    elif error.validator == "additionalProperties":
+        extra = error.message.split("'")[1] if "'" in error.message else "?"
+        parts.append(extra)
+    return ".".join(parts) if parts else "(top level)"
+
+
+def _first_errors(validator: Draft202012Validator, instance: Any) -> list[jsonschema.ValidationError]:
+    return sorted(validator.iter_errors(instance), key=lambda e: [str(p) for p in e.absolute_path])
+
+
+def validate_config(config: Mapping[str, Any], schema_path: str | Path, source: str | Path | None = None) -> dict:
+    """Validate a config mapping against the schema and return a copy with defaults filled in.
+
+    Raises DataError naming the config key (dotted path), the offending value and the schema
+    rule (``minimum``, ``enum``, ``type``, ...) that it broke.
+    """
+    schema = load_yaml(schema_path)
+    filled = copy.deepcopy(dict(config))
+    validator = _validator_with_defaults(schema)
+    errors = _first_errors(validator, filled)
+    if errors:
+        lines = [
+            f"config key {_key_path(e)!r}: {e.message} (schema rule {e.validator!r} in {Path(schema_path).name})"
+            for e in errors
+        ]
+        err = errors[0]
+        raise DataError(
+            "invalid configuration:\n  " + "\n  ".join(lines), path=source, key=_key_path(err)
+        )
+    return filled
+
+
+@dataclass(frozen=True)
+class SubjectSheet:
+    """The validated subject sheet: one dict per row, keyed by (study, subject)."""
+
+    path: Path
+    rows: tuple[dict[str, Any], ...]
+
+    def __iter__(self) -> Iterator[dict[str, Any]]:
+        return iter(self.rows)
+
+    def subjects(self, study: str, *, with_trial: bool | None = None) -> list[str]:
+        """Subject ids of a study, in sheet order; ``with_trial`` filters on recorded data."""
+        out = []
+        for row in self.rows:
+            if row["study"] != study:
+                continue
+            if with_trial is not None and has_trial(row) != with_trial:
+                continue
+            out.append(row["subject"])
+        return out
+
+    def row(self, study: str, subject: str) -> dict[str, Any]:
+        """The row of (study, subject); DataError naming the sheet if there is none."""
+        for row in self.rows:
+            if row["study"] == study and row["subject"] == subject:
+                return dict(row)
+        known = ", ".join(sorted({r["subject"] for r in self.rows if r["study"] == study})) or "none"
+        raise DataError(
+            f"unknown subject {subject!r} for study {study!r} (subjects of that study: {known})",
+            path=self.path,
+        )
+
+
+def has_trial(row: Mapping[str, Any]) -> bool:
+    """True when the row has recorded motion data (markers or coordinates) to preprocess."""
+    return bool(row.get("markers_file") or row.get("coordinates_file"))
+
+
+def _convert_cell(value: str, prop: Mapping[str, Any]) -> Any:
+    """Convert a TSV cell to the JSON type the schema asks for; unconvertible cells stay strings
+    so the schema reports them with its own rule."""
+    kinds = prop.get("type")
+    kinds = [kinds] if isinstance(kinds, str) else (kinds or [])
+    if "number" in kinds or "integer" in kinds:
+        try:
+            number = float(value)
+        except ValueError:
+            return value
+        return int(number) if "integer" in kinds and number.is_integer() else number
+    if "boolean" in kinds:
+        low = value.strip().lower()
+        if low in _TRUE:
+            return True
+        if low in _FALSE:
+            return False
+    return value
+
+
+def read_subject_sheet(
+    path: str | Path, schema_path: str | Path, *, base_dir: str | Path | None = None, check_files: bool = True
+) -> SubjectSheet:
+    """Read and validate the subject sheet (TSV with a header line).
+
+    Each row is validated against the row schema (defaults filled in); errors name the sheet,
+    its line, the subject, the column and the schema rule. Also checked: (study, subject) is
+    unique, ``end_s > start_s``, and every file named in the row exists (relative to
+    ``base_dir``, default: the current directory).
+    """
+    path = Path(path)
+    base = Path(base_dir) if base_dir is not None else Path.cwd()
+    schema = load_yaml(schema_path)
+    props = schema.get("properties", {})
+    validator = _validator_with_defaults(schema)
+    try:
+        handle = path.open(newline="")
+    except OSError as exc:
+        raise DataError(f"cannot read subject sheet ({exc.strerror})", path=path) from exc
+    with handle:
+        reader = csv.reader(handle, delimiter="\t")
+        try:
+            header = next(reader)
+        except StopIteration:
+            raise DataError("subject sheet is empty (expected a header line)", path=path, line=1) from None
+        header = [h.strip() for h in header]
+        dupes = sorted({h for h in header if header.count(h) > 1})
+        if dupes:
+            raise DataError(f"duplicate column(s) {dupes} in the header", path=path, line=1)
+        unknown = [h for h in header if h not in props]
+        if unknown:
+            raise DataError(
+                f"unknown column(s) {unknown}; expected columns from {sorted(props)}", path=path, line=1
+            )
+        rows: list[dict[str, Any]] = []
+        seen: dict[tuple[str, str], int] = {}
+        for lineno, cells in enumerate(reader, start=2):
+            if not any(c.strip() for c in cells):
+                continue
+            if len(cells) != len(header):
+                raise DataError(
+                    f"row has {len(cells)} tab-separated fields, header has {len(header)}", path=path, line=lineno
+                )
+            record = {
+                name: _convert_cell(cell.strip(), props[name])
+                for name, cell in zip(header, cells, strict=True)
+                if cell.strip() != ""
+            }
+            subject = record.get("subject", "?")
+            errors = _first_errors(validator, record)
+            if errors:
+                e = errors[0]
+                column = _key_path(e)
+                raise DataError(
+                    f"subject {subject!r}, column {column!r}: {e.message} "
+                    f"(schema rule {e.validator!r} in {Path(schema_path).name})",
+                    path=path,
+                    line=lineno,
+                    column=column,
+                )
+            key = (record["study"], record["subject"])
+            if key in seen:
+                raise DataError(
+                    f"subject {key[1]!r} appears twice for study {key[0]!r} (first on line {seen[key]})",
+                    path=path,
+                    line=lineno,
+                )
+            seen[key] = lineno
+            if "start_s" in record and "end_s" in record and record["end_s"] <= record["start_s"]:
+                raise DataError(
+                    f"subject {subject!r}: end_s={record['end_s']} must be greater than start_s={record['start_s']}",
+                    path=path,
+                    line=lineno,
+                    column="end_s",
+                )
+            if check_files:
+                for column in SUBJECT_FILE_COLUMNS:
+                    if column in record and not (base / record[column]).is_file():
+                        raise DataError(
+                            f"subject {subject!r}, column {column!r}: file {record[column]!r} does not exist",
+                            path=path,
+                            line=lineno,
+                            column=column,
+                        )
+            for column in props:
+                record.setdefault(column, None)
+            rows.append(record)
+    if not rows:
+        raise DataError("subject sheet has a header but no subjects", path=path)
+    return SubjectSheet(path=path, rows=tuple(rows))

@@ -1,0 +1,121 @@
+$schema: "https://json-schema.org/draft/2020-12/schema"
+title: gaitflow configuration (config/config.yaml)
+description: >
+  Studies, preprocessing and solver settings. Defaults are filled in from this schema,
+  so a config file only needs the keys it changes.
+type: object
+additionalProperties: false
+properties:
+  subjects:
+    type: string
+    description: subject sheet (TSV), path relative to the workflow directory
+    default: config/subjects.tsv
+  preprocess:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      rate_hz:
+        type: number
+        exclusiveMinimum: 0
+        default: 100.0
+        description: sampling rate of the common time base of trial.parquet (Hz)
+      markers:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: 6.0}
+          order: {type: integer, minimum: 1, maximum: 8, default: 4}
+          max_gap_s: {type: number, minimum: 0, default: 0.1}
+          edge_gaps: {enum: [error, trim], default: trim}
+      grf:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: 6.0}
+          order: {type: integer, minimum: 1, maximum: 8, default: 4}
+          contact_threshold_n: {type: number, minimum: 0, default: 20.0}
+      emg:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: null}
+          order: {type: integer, minimum: 1, maximum: 8, default: 4}
+      coordinates:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: coordinates from an earlier IK; inverse dynamics filters them itself, so off by default
+        properties:
+          lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: null}
+          order: {type: integer, minimum: 1, maximum: 8, default: 4}
+      c3d:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: how C3D trials are turned into OpenSim-frame markers and per-foot ground reactions
+        properties:
+          lab_frame:
+            enum: [z_up, y_up]
+            default: z_up
+            description: "z_up: lab x forward, y left, z up (most labs), rotated to OpenSim y up; y_up: already OpenSim"
+          foot_markers:
+            type: object
+            additionalProperties: false
+            description: markers that assign each loaded force-plate bout to the nearest foot
+            default:
+              r: [R.Heel, RHEE, R_Heel, RCAL, R.Toe, RTOE]
+              l: [L.Heel, LHEE, L_Heel, LCAL, L.Toe, LTOE]
+            properties:
+              r: {type: array, items: {type: string}, minItems: 1}
+              l: {type: array, items: {type: string}, minItems: 1}
+      events:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          threshold_n: {type: number, exclusiveMinimum: 0, default: 20.0}
+          min_contact_s: {type: number, minimum: 0, default: 0.1}
+          min_swing_s: {type: number, minimum: 0, default: 0.1}
+      cycles:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          side: {enum: [r, l], default: r}
+          n_points: {type: integer, minimum: 2, default: 101}
+  studies:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      tracking_formulations:
+        type: object
+        default: {}
+        properties:
+          enabled: {type: boolean, default: true}
+      force_sharing:
+        type: object
+        default: {}
+        properties:
+          enabled: {type: boolean, default: true}
+      adaptive_ioc:
+        type: object
+        default: {}
+        properties:
+          enabled: {type: boolean, default: true}
+  solver:
+    type: object
+    default: {}
+    properties:
+      ipopt:
+        type: object
+        default: {}
+        properties:
+          tol: {type: number, exclusiveMinimum: 0, default: 1.0e-6}
+          max_iter: {type: integer, minimum: 1, default: 3000}
+          linear_solver: {type: string, default: mumps}
+          mu_strategy: {enum: [adaptive, monotone], default: adaptive}

@@ -1,0 +1,29 @@
+"""Shared set-up for rule scripts: logging to the rule's log file, single-threaded BLAS."""
+
+from __future__ import annotations
+
+import logging
+import os
+import sys
+from contextlib import contextmanager
+from typing import Iterator
+
+# Parallelism comes from Snakemake jobs, never from BLAS threads inside a job.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+
+@contextmanager
+def rule_logging(snakemake) -> Iterator[logging.Logger]:  # noqa: ANN001 - the Snakemake script object
+    """Log to the rule's ``log:`` file; an exception is logged with its message, then re-raised."""
+    log_path = snakemake.log[0] if len(snakemake.log) else None
+    handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]
+    if log_path:
+        handlers.append(logging.FileHandler(log_path, mode="w"))
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s", handlers=handlers, force=True)
+    logger = logging.getLogger(f"gaitflow.{snakemake.rule}")
+    try:
+        yield logger
+    except Exception as exc:
+        logger.error("%s failed: %s", snakemake.rule, exc)
+        raise
