@@ -16,7 +16,7 @@ $(BIN)/python:
 # Pinned runtime requirements + the package itself (editable, so workflow/ edits take effect).
 $(VENV)/.stamp-run: $(BIN)/python envs/requirements.txt pyproject.toml
 	$(BIN)/python -m pip install --quiet -r envs/requirements.txt
-	$(BIN)/python -m pip install --quiet --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip install --quiet --no-deps -e .
 	touch $@
 
 # Test-only requirements (OpenSim is the independent reference, never a gaitflow dependency).

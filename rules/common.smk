@@ -23,6 +23,20 @@ def trial_subjects(study):
     return SHEET.subjects(study, with_trial=True) if study_enabled(study) else []
 
 
+def canonical(value):
+    """Recursively key-sorted copy: params compare by repr, so key order must not matter."""
+    if isinstance(value, dict):
+        return {k: canonical(value[k]) for k in sorted(value)}
+    if isinstance(value, list):
+        return [canonical(v) for v in value]
+    return value
+
+
+def stage_config(section):
+    """The config section a stage uses, in canonical form (for params:)."""
+    return canonical(config[section])
+
+
 def subject_row(wildcards):
     """The subject's sheet row as plain values (stable repr, so params compare exactly)."""
     row = SHEET.row(wildcards.study, wildcards.subject)

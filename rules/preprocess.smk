@@ -1,6 +1,6 @@
 # Stage: preprocess. Raw trial files of one subject -> trial.parquet (+ events, cycles).
 
-from gaitflow.signal.trial import STAGE_VERSION as PREPROCESS_VERSION
+from gaitflow.stages import STAGE_VERSIONS
 
 
 rule preprocess_trial:
@@ -12,8 +12,8 @@ rule preprocess_trial:
         cycles="results/preprocess/{study}/{subject}/cycles.parquet",
     params:
         subject=subject_row,
-        settings=config["preprocess"],
-        stage_version=PREPROCESS_VERSION,
+        settings=stage_config("preprocess"),
+        stage_version=STAGE_VERSIONS["preprocess"],
     log:
         "logs/preprocess_trial/{study}/{subject}.log",
     benchmark:

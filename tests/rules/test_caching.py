@@ -1,0 +1,91 @@
+"""Caching users can trust: after a real run, dry runs show exactly which jobs an edit reruns.
+
+One real run of the small workflow (two recorded subjects, one synthetic) is made once; every
+test works on its own copy of that finished run, edits one thing and asks a dry run what would
+be scheduled.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+import pytest
+import yaml
+
+from .conftest import SMALL_SHEET_ROWS, Workflow, _copy_workflow
+
+pytestmark = pytest.mark.snakemake
+
+
+@pytest.fixture(scope="module")
+def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    wf = _copy_workflow(tmp_path_factory.mktemp("finished"))
+    wf.write_sheet(SMALL_SHEET_ROWS)
+    wf.snakemake("all")
+    return wf.root
+
+
+@pytest.fixture
+def run_copy(finished_run: Path, tmp_path: Path) -> Workflow:
+    dest = tmp_path / "wf"
+    shutil.copytree(finished_run, dest, symlinks=True, copy_function=shutil.copy2)
+    return Workflow(dest)
+
+
+def _subjects(jobs: list[tuple[str, dict[str, str]]]) -> list[tuple[str, str, str]]:
+    return sorted((rule, w.get("study", ""), w.get("subject", "")) for rule, w in jobs)
+
+
+def test_finished_run_schedules_nothing(run_copy: Workflow) -> None:
+    assert run_copy.scheduled("all") == []
+
+
+def test_editing_one_row_reruns_only_that_subject(run_copy: Workflow) -> None:
+    rows = list(SMALL_SHEET_ROWS)
+    rows[0] = rows[0].replace("\t72.6\t", "\t73.0\t")  # subject01 body mass
+    run_copy.write_sheet(rows)
+    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "adaptive_ioc", "subject01")]
+
+
+def test_reordering_rows_reruns_nothing(run_copy: Workflow) -> None:
+    run_copy.write_sheet(list(reversed(SMALL_SHEET_ROWS)))
+    assert run_copy.scheduled("all") == []
+
+
+def test_editing_one_raw_file_reruns_only_that_subject(run_copy: Workflow) -> None:
+    emg = run_copy.root / "data/ceinms_rt_subject06_walk45/walk45/emgFilt.sto"
+    lines = emg.read_text().splitlines(keepends=True)
+    emg.write_text("".join(lines[:-1]))  # drop the last sample: a real edit of the raw data
+    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "force_sharing", "ceinms_s06")]
+
+
+def test_editing_unrelated_config_reruns_nothing(run_copy: Workflow) -> None:
+    path = run_copy.root / "config/config.yaml"
+    config = yaml.safe_load(path.read_text())
+    config["solver"]["ipopt"]["tol"] = 1e-8
+    config["studies"]["tracking_formulations"]["enabled"] = True
+    path.write_text(yaml.safe_dump(config))
+    assert run_copy.scheduled("all") == []
+
+
+def test_editing_preprocess_config_reruns_every_trial(run_copy: Workflow) -> None:
+    path = run_copy.root / "config/config.yaml"
+    config = yaml.safe_load(path.read_text())
+    config["preprocess"]["grf"]["lowpass_hz"] = 10.0
+    path.write_text(yaml.safe_dump(config))
+    assert _subjects(run_copy.scheduled("all")) == [
+        ("preprocess_trial", "adaptive_ioc", "subject01"),
+        ("preprocess_trial", "force_sharing", "ceinms_s06"),
+    ]
+
+
+def test_adding_a_subject_schedules_only_the_new_one(run_copy: Workflow) -> None:
+    new = SMALL_SHEET_ROWS[1].replace("ceinms_s06", "ceinms_s06_late").replace("\t0\t4\t", "\t4\t8\t")
+    run_copy.write_sheet([*SMALL_SHEET_ROWS, new])
+    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "force_sharing", "ceinms_s06_late")]
+
+
+def test_synthetic_subject_has_no_preprocess_job(finished_run: Path) -> None:
+    assert not (finished_run / "results/preprocess/adaptive_ioc/p01").exists()
+    assert (finished_run / "results/preprocess/adaptive_ioc/subject01/trial.parquet").is_file()

@@ -1,0 +1,405 @@
+"""OpenSim Storage files (.sto / .mot): read every header flavour, write version=1.
+
+Layout of the format: a free header ended by a line ``endheader``, one line of
+tab-separated column labels (first ``time``), then one numeric row per time sample.
+The header flavours seen in the wild (and in ``data/``) are
+
+(a) name line + ``version=1``, ``nRows``, ``nColumns``, ``inDegrees`` (+ free text);
+(b) no name line (file starts with ``version=1``);
+(c) ``version=3`` (Moco / TimeSeriesTable) with ``DataType``, ``OpenSimVersion`` and
+    solver keys, ``inDegrees`` possibly first;
+(d) an EMPTY first line (no name);
+(e) only ``nRows``/``nColumns`` and a blank line (CEINMS);
+(f) legacy SIMM: ``name ...``, ``datacolumns``, ``datarows``, ``range`` (no ``version``).
+
+``nRows``/``nColumns``/``datarows`` are kept in :attr:`Storage.header` but never trusted:
+the label line gives the columns and the rows are counted.
+
+Units: values are returned as written, except that with ``inDegrees=yes`` and a
+``motion_types`` mapping the rotational coordinate columns are converted to radians
+(SI inside gaitflow, see DESIGN.md).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from gaitflow.errors import DataError
+
+__all__ = [
+    "Storage",
+    "atomic_path",
+    "canonical_column_name",
+    "read_storage",
+    "write_storage",
+]
+
+# Header keys of the legacy SIMM format, written "key value" instead of "key=value".
+_LEGACY_KEYS = ("name", "datacolumns", "datarows", "range")
+
+# Read once at import: mkstemp creates 0600 files, which would make every output
+# unreadable by the group; atomic_path restores the usual umask-based permissions.
+_UMASK = os.umask(0)
+os.umask(_UMASK)
+
+
+# ----------------------------------------------------------------------------- atomic
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; move it onto ``path`` on success.
+
+    The temporary file lives in the same directory (so ``os.replace`` is atomic on
+    POSIX); on any exception it is removed, so ``path`` is either the complete new
+    file or untouched, never half written. Parent directories are created.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f".{target.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(tmp_name)
+    try:
+        yield tmp
+        os.chmod(tmp, 0o666 & ~_UMASK)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
+        raise
+
+
+def _write_text_atomic(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` (UTF-8, ``\\n`` line ends) to ``path`` atomically."""
+    with atomic_path(path) as tmp:
+        with open(tmp, "w", encoding="utf-8", newline="\n") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+
+
+# ----------------------------------------------------------------------------- model
+@dataclass
+class Storage:
+    """Contents of an OpenSim .sto/.mot file.
+
+    ``data`` holds ``time`` (s) first, then one float64 column per variable, in the
+    file's units except for the columns listed in ``converted_to_radians`` (deg -> rad,
+    or deg/s -> rad/s for ``<coord>.speed``).
+    """
+
+    data: pd.DataFrame
+    name: str | None
+    header: dict[str, str]
+    in_degrees: bool
+    source: Path
+    original_columns: list[str] = field(default_factory=list)
+    converted_to_radians: list[str] = field(default_factory=list)
+
+    @property
+    def time(self) -> np.ndarray:
+        """Time stamps (s) as written (may repeat: RRA/CMC outputs)."""
+        return self.data["time"].to_numpy()
+
+
+def canonical_column_name(label: str) -> str:
+    """Map a Moco/OpenSim state path to the gaitflow column name (DESIGN.md names).
+
+    ``/jointset/<j>/<coord>/value`` -> ``<coord>``;
+    ``/jointset/<j>/<coord>/speed`` -> ``<coord>.speed`` (any other ``/jointset/<j>/<c>/<x>``
+    -> ``<c>.<x>``); ``/forceset/<a>`` (controls) -> ``<a>``;
+    ``/forceset/<m>/<x>`` (e.g. ``activation``, ``normalized_tendon_force``) -> ``<m>.<x>``.
+    Labels not starting with ``/`` (bare names, ``lambda_cid*``, ``*_moment``) and other
+    paths are returned unchanged.
+    """
+    if not label.startswith("/"):
+        return label
+    parts = label[1:].split("/")
+    if parts[0] == "jointset" and len(parts) == 4 and all(parts):
+        _joint, coord, kind = parts[1:]
+        return coord if kind == "value" else f"{coord}.{kind}"
+    if parts[0] == "forceset" and len(parts) == 2 and parts[1]:
+        return parts[1]
+    if parts[0] == "forceset" and len(parts) == 3 and all(parts):
+        return f"{parts[1]}.{parts[2]}"
+    return label
+
+
+def _coordinate_of(column: str) -> str:
+    """Coordinate a canonical column refers to (``knee_angle_r.speed`` -> ``knee_angle_r``)."""
+    return column[: -len(".speed")] if column.endswith(".speed") else column
+
+
+def _is_rotational(column: str, motion_types: Mapping[str, str]) -> bool:
+    """True when a canonical column holds a rotational coordinate value or speed.
+
+    Only ``"rotational"`` counts. ``"coupled"`` coordinates are deliberately left as they
+    are: OpenSim's degree conversion (SimbodyEngine::scaleRotationalDofColumns) touches
+    only Rotational coordinates, so IK files store coupled ones in radians even with
+    ``inDegrees=yes`` (verified: ``knee_angle_r_beta`` in
+    ``subject_walk_armless_coordinates.mot`` is 1.2354 next to ``knee_angle_r`` = 70.79 deg).
+    OpenSim 4 agrees for that coordinate: every axis of its joint is a spline, so it is
+    Coupled there too. Pass ``"rotational"`` for a coordinate you know was converted.
+    Columns like ``knee_angle_r_moment`` are not coordinate names and never match.
+    """
+    return motion_types.get(_coordinate_of(column), "").lower() == "rotational"
+
+
+# ----------------------------------------------------------------------------- reading
+def _parse_header(lines: list[str], end: int) -> tuple[str | None, dict[str, str], dict[str, int]]:
+    """Parse header lines ``lines[:end]``: table name, key/value pairs, key -> line number."""
+    name: str | None = None
+    header: dict[str, str] = {}
+    key_lines: dict[str, int] = {}
+    for index in range(end):
+        text = lines[index].strip()  # also drops the trailing tabs some writers add
+        if not text:
+            continue
+        first_word = text.split(None, 1)[0]
+        if "=" in text:
+            key, _, value = text.partition("=")
+            header[key.strip()] = value.strip()
+            key_lines[key.strip()] = index + 1
+        elif first_word in _LEGACY_KEYS:
+            value = text[len(first_word) :].strip()
+            if first_word == "name":
+                name = value or None
+            header[first_word] = value
+            key_lines[first_word] = index + 1
+        elif index == 0:
+            name = text  # flavour (a)/(e): free-text table name on line 1
+        # other free text ("Units are S.I. units ...") carries no machine-readable data
+    return name, header, key_lines
+
+
+def _parse_bool(value: str, path: Path, line: int | None, key: str) -> bool:
+    lowered = value.strip().lower()
+    if lowered in ("yes", "true", "1"):
+        return True
+    if lowered in ("no", "false", "0"):
+        return False
+    raise DataError(f"expected yes/no, found {value!r}", path=path, line=line, key=key)
+
+
+def _split_labels(text: str) -> list[str]:
+    """Split a label line on tabs (whitespace if there are none), dropping empty fields."""
+    raw = text.split("\t") if "\t" in text else text.split()
+    return [label.strip() for label in raw if label.strip()]
+
+
+def _to_float_matrix(
+    rows: list[list[str]], row_lines: list[int], labels: list[str], path: Path
+) -> np.ndarray:
+    """Convert string cells to float64; on failure report the first bad cell."""
+    try:
+        return np.array(rows, dtype=np.float64)
+    except ValueError:
+        pass
+    for fields, line in zip(rows, row_lines, strict=True):
+        for col, cell in enumerate(fields):
+            try:
+                float(cell)
+            except ValueError:
+                raise DataError(
+                    f"non-numeric value {cell!r} in column {labels[col]!r}",
+                    path=path,
+                    line=line,
+                    column=col + 1,
+                ) from None
+    raise DataError("could not convert the data to numbers", path=path)  # pragma: no cover
+
+
+def read_storage(
+    path: str | os.PathLike[str],
+    motion_types: Mapping[str, str] | None = None,
+    rename_state_paths: bool = True,
+) -> Storage:
+    """Read an OpenSim .sto/.mot file (any header flavour, see module docstring).
+
+    Parameters
+    ----------
+    path
+        File to read.
+    motion_types
+        Coordinate name -> ``"rotational" | "translational" | "coupled"`` (from
+        :func:`gaitflow.model.coordinates.read_coordinate_motion_types`). Used only when
+        the header says ``inDegrees=yes``: the value and speed columns of rotational
+        coordinates are converted from deg (deg/s) to rad (rad/s). Translational and
+        coupled coordinates, unknown columns and ``*_moment``/``*_force`` are unchanged.
+        With ``None`` nothing is converted (check :attr:`Storage.in_degrees`).
+    rename_state_paths
+        Rename Moco state paths with :func:`canonical_column_name`.
+
+    Raises
+    ------
+    DataError
+        Unreadable file, no ``endheader``, no label line, first label not ``time``,
+        duplicate label, ragged row, non-numeric cell or no data rows. Non-increasing
+        time is accepted (RRA outputs repeat stamps).
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as exc:
+        raise DataError(f"cannot read file: {exc.strerror or exc}", path=path) from exc
+    lines = text.splitlines()
+
+    end = next((i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader"), None)
+    if end is None:
+        raise DataError(
+            "no 'endheader' line: not an OpenSim storage file or the header is truncated",
+            path=path,
+            line=len(lines) if lines else None,
+        )
+    name, header, key_lines = _parse_header(lines, end)
+    in_degrees = False
+    if "inDegrees" in header:
+        in_degrees = _parse_bool(header["inDegrees"], path, key_lines["inDegrees"], "inDegrees")
+
+    label_index = end + 1
+    while label_index < len(lines) and not lines[label_index].strip():
+        label_index += 1  # tolerate blank lines between endheader and the labels
+    if label_index >= len(lines):
+        raise DataError("no column labels after 'endheader'", path=path, line=end + 1)
+    label_line = label_index + 1
+    labels = _split_labels(lines[label_index])
+    if not labels or labels[0].lower() != "time":
+        found = labels[0] if labels else ""
+        raise DataError(
+            f"first column label must be 'time', found {found!r}",
+            path=path,
+            line=label_line,
+            column=1,
+        )
+    seen: set[str] = set()
+    for col, label in enumerate(labels):
+        if label in seen:
+            raise DataError(f"duplicate column label {label!r}", path=path, line=label_line, column=col + 1)
+        seen.add(label)
+
+    rows: list[list[str]] = []
+    row_lines: list[int] = []
+    ncol = len(labels)
+    for index in range(label_index + 1, len(lines)):
+        # Any whitespace: OpenSim 3 pads tab-separated values with spaces, and trailing
+        # tabs (referenceGRF.sto, emgFilt.sto) must not create empty fields.
+        fields = lines[index].split()
+        if not fields:
+            continue
+        if len(fields) != ncol:
+            raise DataError(
+                f"row has {len(fields)} values but there are {ncol} column labels",
+                path=path,
+                line=index + 1,
+            )
+        rows.append(fields)
+        row_lines.append(index + 1)
+    if not rows:
+        raise DataError("no data rows after the column labels", path=path, line=label_line + 1)
+    values = _to_float_matrix(rows, row_lines, labels, path)
+
+    columns = ["time", *labels[1:]]
+    if rename_state_paths:
+        renamed = [canonical_column_name(c) for c in columns]
+        seen = set()
+        for col, (new, old) in enumerate(zip(renamed, labels, strict=True)):
+            if new in seen:
+                raise DataError(
+                    f"label {old!r} becomes {new!r}, which already exists",
+                    path=path,
+                    line=label_line,
+                    column=col + 1,
+                )
+            seen.add(new)
+        columns = renamed
+
+    converted: list[str] = []
+    if in_degrees and motion_types is not None:
+        for col, column in enumerate(columns[1:], start=1):
+            if _is_rotational(canonical_column_name(column), motion_types):
+                values[:, col] = np.deg2rad(values[:, col])
+                converted.append(column)
+
+    data = pd.DataFrame(values, columns=columns)
+    return Storage(
+        data=data,
+        name=name,
+        header=header,
+        in_degrees=in_degrees,
+        source=path,
+        original_columns=list(labels),
+        converted_to_radians=converted,
+    )
+
+
+# ----------------------------------------------------------------------------- writing
+def _format_value(value: float) -> str:
+    """Shortest text that reads back to the same float64 (``repr``: also ``nan``, ``inf``)."""
+    return repr(value)
+
+
+def write_storage(
+    path: str | os.PathLike[str],
+    data: pd.DataFrame,
+    name: str = "gaitflow",
+    in_degrees: bool = False,
+    motion_types: Mapping[str, str] | None = None,
+    header_extra: Mapping[str, str] | None = None,
+) -> None:
+    """Write ``data`` as an OpenSim version=1 storage file, atomically.
+
+    ``data`` must have a ``time`` column (s; written first) and numeric columns in SI
+    units. With ``in_degrees=True`` the value/speed columns of coordinates that
+    ``motion_types`` marks ``"rotational"`` are written in deg (deg/s) and the header says
+    ``inDegrees=yes``; ``motion_types`` is then required. Values are written with
+    ``repr`` precision (exact float64 round trip). ``header_extra`` adds ``key=value``
+    lines before ``endheader``.
+    """
+    if "time" not in data.columns:
+        raise ValueError("write_storage: data has no 'time' column")
+    if in_degrees and motion_types is None:
+        raise ValueError("write_storage: in_degrees=True needs motion_types to know the rotational columns")
+    if data.columns.duplicated().any():
+        dupes = sorted(set(data.columns[data.columns.duplicated()]))
+        raise ValueError(f"write_storage: duplicate columns {dupes}")
+    columns = ["time", *[c for c in data.columns if c != "time"]]
+    for column in columns:
+        if not isinstance(column, str) or not column.strip() or any(ch in column for ch in "\t\r\n"):
+            raise ValueError(f"write_storage: column label {column!r} cannot be written (empty or has tab/newline)")
+    if any(ch in name for ch in "\r\n=") or not name.strip():
+        raise ValueError(f"write_storage: table name {name!r} must be one non-empty line without '='")
+    extra = dict(header_extra or {})
+    for key, value in extra.items():
+        if not key or any(ch in str(key) + str(value) for ch in "\r\n") or "=" in str(key):
+            raise ValueError(f"write_storage: header_extra entry {key!r}={value!r} is not a valid header line")
+        if key.strip().lower() in ("version", "nrows", "ncolumns", "indegrees", "endheader"):
+            raise ValueError(f"write_storage: header_extra may not override {key!r}")
+
+    try:
+        values = data[columns].to_numpy(dtype=np.float64, copy=True)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"write_storage: all columns must be numeric ({exc})") from exc
+    if in_degrees:
+        assert motion_types is not None
+        for col, column in enumerate(columns[1:], start=1):
+            if _is_rotational(canonical_column_name(column), motion_types):
+                values[:, col] = np.rad2deg(values[:, col])
+
+    out = [
+        name.strip(),
+        "version=1",
+        f"nRows={values.shape[0]}",
+        f"nColumns={values.shape[1]}",
+        f"inDegrees={'yes' if in_degrees else 'no'}",
+        *(f"{k}={v}" for k, v in extra.items()),
+        "endheader",
+        "\t".join(columns),
+    ]
+    out.extend("\t".join(_format_value(v) for v in row) for row in values.tolist())
+    _write_text_atomic(path, "\n".join(out) + "\n")

@@ -1,0 +1,1 @@
+"""gaitflow.ocp"""

@@ -1,0 +1,443 @@
+"""Preprocessing of one subject's trial: raw files -> one wide table on one time base.
+
+Markers (TRC or C3D), force plates (.mot + ExternalLoads .xml, or C3D plates), EMG envelopes
+and coordinates from an earlier IK are read in SI units, gap-filled, low-pass filtered at their
+own sampling rate, resampled onto a common uniform time base, and returned with gait events
+and cycles normalised to percent of the gait cycle.
+
+Column names (DESIGN.md): ``time``; markers ``<marker>.x|y|z`` (m, OpenSim ground frame:
+x forward, y up, z right); ground reactions per foot ``grf_<side>.fx|fy|fz`` (N),
+``grf_<side>.px|py|pz`` (centre of pressure, m) and ``grf_<side>.mx|my|mz`` (torque about the
+COP, N m), all in ground; EMG ``emg.<channel>`` (normalised, 1); coordinates by their OpenSim
+names (rad or m).
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from gaitflow.errors import DataError
+from gaitflow.io import (
+    ground_reactions,
+    read_c3d,
+    read_external_loads,
+    read_storage,
+    read_trc,
+    write_parquet,
+)
+from gaitflow.model.coordinates import read_coordinate_motion_types
+from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.signal import (
+    detect_gait_events,
+    events_frame,
+    fill_marker_gaps,
+    gait_cycles,
+    lowpass_frame,
+    normalise_cycles,
+    resample_frame,
+    uniform_time,
+)
+
+__all__ = ["STAGE_VERSION", "PreprocessedTrial", "preprocess_trial", "write_preprocessed"]
+
+#: Version of this stage (see gaitflow.stages): a change reruns every preprocess job.
+STAGE_VERSION = STAGE_VERSIONS["preprocess"]
+
+#: Lab (C3D, z up, y left) to OpenSim ground (y up, z right): x_os = x, y_os = z, z_os = -y.
+_C3D_ROTATIONS = {
+    "z_up": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "y_up": np.eye(3),
+}
+
+_GRF_FORCE = ("fx", "fy", "fz")
+_GRF_COP = ("px", "py", "pz")
+_GRF_TORQUE = ("mx", "my", "mz")
+
+
+@dataclass
+class PreprocessedTrial:
+    """Result of :func:`preprocess_trial`."""
+
+    trial: pd.DataFrame
+    units: dict[str, str]
+    events: pd.DataFrame
+    cycles: pd.DataFrame
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class _Signal:
+    """One source table before resampling: uniform time, SI values, its own units."""
+
+    frame: pd.DataFrame
+    units: dict[str, str]
+    source: Path
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _nominal_rate(time: np.ndarray, source: Path) -> float:
+    """Sampling rate from the span and the number of distinct stamps.
+
+    Files print rounded stamps (subject01 GRF: 4 decimals at 600 Hz, steps 0.0016/0.0017), so the
+    median step is biased; the mean over the whole span is not.
+    """
+    distinct = np.unique(time)
+    if distinct.size < 2:
+        raise DataError("fewer than two distinct time stamps", path=source)
+    return float(round((distinct.size - 1) / float(distinct[-1] - distinct[0]), 6))
+
+
+def _uniform(frame: pd.DataFrame, source: Path, kind: str) -> pd.DataFrame:
+    """Resample a table onto a uniform grid at its nominal rate (files print rounded stamps)."""
+    time = frame["time"].to_numpy()
+    rate = _nominal_rate(time, source)
+    grid = uniform_time(float(time[0]), float(time[-1]), rate)
+    return resample_frame(frame, grid, kind=kind)
+
+
+def _filtered(frame: pd.DataFrame, cutoff_hz: float | None, order: int) -> pd.DataFrame:
+    if cutoff_hz is None:
+        return frame
+    return lowpass_frame(frame, cutoff_hz=cutoff_hz, order=order)
+
+
+def _rotate_xyz(frame: pd.DataFrame, rotation: np.ndarray, triplets: list[tuple[str, str, str]]) -> None:
+    for cols in triplets:
+        values = frame[list(cols)].to_numpy() @ rotation.T
+        frame[list(cols)] = values
+
+
+def _read_markers(path: Path, settings: Mapping[str, Any]) -> tuple[_Signal, list | None]:
+    """Markers from TRC or C3D, gap-filled and filtered; C3D also returns its force plates."""
+    plates = None
+    if path.suffix.lower() == ".c3d":
+        c3d = read_c3d(path, cop_threshold_n=settings["grf"]["contact_threshold_n"])
+        markers = c3d.markers
+        plates = c3d.plates
+    else:
+        markers = read_trc(path)
+    frame = markers.to_frame()
+    if plates is not None:
+        rotation = _C3D_ROTATIONS[settings["c3d"]["lab_frame"]]
+        _rotate_xyz(frame, rotation, [(f"{m}.x", f"{m}.y", f"{m}.z") for m in markers.names])
+    mset = settings["markers"]
+    frame = fill_marker_gaps(frame, mset["max_gap_s"], source=str(path), edge=mset["edge_gaps"])
+    frame = _filtered(frame, mset["lowpass_hz"], mset["order"])
+    units = {c: "m" for c in frame.columns if c != "time"}
+    return _Signal(frame, units, path), plates
+
+
+def _condition_grf(frame: pd.DataFrame, sides: list[str], threshold_n: float) -> pd.DataFrame:
+    """Zero force and torque of unloaded plates and hold the COP at its last loaded value.
+
+    COP is undefined (often hundreds of metres) while a plate is unloaded; holding it keeps the
+    filter from ringing and the force is zero there anyway.
+    """
+    frame = frame.copy()
+    for side in sides:
+        unloaded = ~(frame[f"grf_{side}.fy"].to_numpy() >= threshold_n)
+        for comp in _GRF_FORCE + _GRF_TORQUE:
+            frame.loc[unloaded, f"grf_{side}.{comp}"] = 0.0
+        for comp in _GRF_COP:
+            col = f"grf_{side}.{comp}"
+            held = frame[col].where(~unloaded).ffill().bfill().fillna(0.0)
+            frame[col] = held.to_numpy()
+    return frame
+
+
+def _rezero_unloaded(filtered: pd.DataFrame, raw: pd.DataFrame, sides: list[str], threshold_n: float) -> pd.DataFrame:
+    """After filtering, forces are zero wherever the raw or filtered vertical force is unloaded."""
+    out = filtered.copy()
+    for side in sides:
+        fy_raw = raw[f"grf_{side}.fy"].to_numpy()
+        fy = out[f"grf_{side}.fy"].to_numpy()
+        unloaded = (fy_raw < threshold_n) | (fy < threshold_n)
+        for comp in _GRF_FORCE + _GRF_TORQUE:
+            out.loc[unloaded, f"grf_{side}.{comp}"] = 0.0
+    return out
+
+
+def _grf_units(frame: pd.DataFrame) -> dict[str, str]:
+    units = {}
+    for col in frame.columns:
+        if col == "time":
+            continue
+        comp = col.rsplit(".", 1)[-1]
+        units[col] = "N" if comp in _GRF_FORCE else "m" if comp in _GRF_COP else "N m"
+    return units
+
+
+def _sides(frame: pd.DataFrame) -> list[str]:
+    return sorted({c.split(".", 1)[0][len("grf_"):] for c in frame.columns if c.startswith("grf_")})
+
+
+def _read_grf_storage(grf_path: Path, loads_path: Path) -> tuple[pd.DataFrame, dict[str, str]]:
+    loads = read_external_loads(loads_path)
+    storage = read_storage(grf_path)
+    frame = ground_reactions(loads, storage)
+    bodies = dict(frame.attrs.get("applied_to_body", {}))
+    return frame, bodies
+
+
+def _plates_to_feet(plates: list, markers: pd.DataFrame, settings: Mapping[str, Any], source: Path) -> pd.DataFrame:
+    """Combine C3D force plates into one exact wrench per foot.
+
+    Each contiguous loaded bout on a plate goes to the foot whose marker (config
+    ``preprocess.c3d.foot_markers``) is closest, horizontally, to the bout's mean COP. Where a
+    foot loads two plates at once, the combined wrench is expressed at the vertical-force
+    weighted mean COP with the exact transported torque.
+    """
+    rotation = _C3D_ROTATIONS[settings["c3d"]["lab_frame"]]
+    threshold = settings["grf"]["contact_threshold_n"]
+    foot_markers: Mapping[str, list[str]] = settings["c3d"]["foot_markers"]
+    time = plates[0].time
+    sums = {s: {"f": np.zeros((time.size, 3)), "t": np.zeros((time.size, 3)), "pw": np.zeros((time.size, 3)),
+                "w": np.zeros(time.size)} for s in ("r", "l")}
+    mtime = markers["time"].to_numpy()
+    for plate in plates:
+        force = plate.force @ rotation.T
+        cop = np.nan_to_num(plate.cop) @ rotation.T
+        torque = plate.free_moment @ rotation.T
+        loaded = force[:, 1] >= threshold
+        edges = np.flatnonzero(np.diff(np.r_[0, loaded.astype(int), 0]))
+        for start, stop in zip(edges[0::2], edges[1::2], strict=True):
+            centre = cop[start:stop].mean(axis=0)
+            t_mid = 0.5 * (time[start] + time[stop - 1])
+            best, best_d = None, np.inf
+            for side, names in foot_markers.items():
+                for name in names:
+                    if f"{name}.x" not in markers.columns:
+                        continue
+                    pos = np.array([np.interp(t_mid, mtime, markers[f"{name}.{a}"].to_numpy()) for a in "xyz"])
+                    d = float(np.hypot(pos[0] - centre[0], pos[2] - centre[2]))
+                    if d < best_d:
+                        best, best_d = side, d
+            if best is None:
+                raise DataError(
+                    f"force plate {plate.index} is loaded at t={time[start]:.3f}-{time[stop - 1]:.3f} s but none of "
+                    f"the foot markers {dict(foot_markers)} is in the trial; set preprocess.c3d.foot_markers",
+                    path=source,
+                    key="preprocess.c3d.foot_markers",
+                )
+            acc = sums[best]
+            sl = slice(start, stop)
+            acc["f"][sl] += force[sl]
+            acc["pw"][sl] += cop[sl] * force[sl, 1:2]
+            acc["w"][sl] += force[sl, 1]
+            # torque of this plate about the origin; moved to the combined COP below
+            acc["t"][sl] += torque[sl] + np.cross(cop[sl], force[sl])
+    columns: dict[str, np.ndarray] = {"time": time}
+    for side, acc in sums.items():
+        with np.errstate(invalid="ignore", divide="ignore"):
+            point = acc["pw"] / acc["w"][:, None]
+        point[acc["w"] <= 0] = np.nan
+        point = pd.DataFrame(point).ffill().bfill().fillna(0.0).to_numpy()
+        torque = acc["t"] - np.cross(point, acc["f"])
+        for i, a in enumerate("xyz"):
+            columns[f"grf_{side}.f{a}"] = acc["f"][:, i]
+            columns[f"grf_{side}.p{a}"] = point[:, i]
+            columns[f"grf_{side}.m{a}"] = torque[:, i]
+    return pd.DataFrame(columns)
+
+
+def _process_grf(frame: pd.DataFrame, settings: Mapping[str, Any], source: Path) -> _Signal:
+    gset = settings["grf"]
+    sides = _sides(frame)
+    frame = _uniform(frame, source, kind="linear")
+    raw = _condition_grf(frame, sides, gset["contact_threshold_n"])
+    filtered = _filtered(raw, gset["lowpass_hz"], gset["order"])
+    filtered = _rezero_unloaded(filtered, raw, sides, gset["contact_threshold_n"])
+    return _Signal(filtered, _grf_units(filtered), source)
+
+
+def _read_emg(path: Path, settings: Mapping[str, Any]) -> _Signal:
+    storage = read_storage(path)
+    frame = _uniform(storage.data, path, kind="linear")
+    frame = _filtered(frame, settings["emg"]["lowpass_hz"], settings["emg"]["order"])
+    frame = frame.rename(columns={c: f"emg.{c}" for c in frame.columns if c != "time"})
+    return _Signal(frame, {c: "1" for c in frame.columns if c != "time"}, path)
+
+
+def _read_coordinates(path: Path, model_path: Path, settings: Mapping[str, Any]) -> _Signal:
+    motion_types = read_coordinate_motion_types(model_path)
+    storage = read_storage(path, motion_types=motion_types)
+    unknown = [c for c in storage.data.columns if c != "time" and c not in motion_types]
+    if unknown:
+        raise DataError(
+            f"columns {unknown} are not coordinates of the model {model_path.name} "
+            f"(model coordinates: {sorted(motion_types)})",
+            path=path,
+            column=unknown[0],
+        )
+    frame = _uniform(storage.data, path, kind="cubic")
+    cset = settings["coordinates"]
+    frame = _filtered(frame, cset["lowpass_hz"], cset["order"])
+    units = {c: ("m" if motion_types[c] == "translational" else "rad") for c in frame.columns if c != "time"}
+    return _Signal(frame, units, path)
+
+
+def _common_grid(signals: list[_Signal], rate_hz: float, start_s: float | None, end_s: float | None) -> np.ndarray:
+    t0 = max(float(s.frame["time"].iloc[0]) for s in signals)
+    t1 = min(float(s.frame["time"].iloc[-1]) for s in signals)
+    if start_s is not None:
+        t0 = max(t0, start_s)
+    if end_s is not None:
+        t1 = min(t1, end_s)
+    if t1 - t0 < 2.0 / rate_hz:
+        spans = ", ".join(
+            f"{s.source.name}: {s.frame['time'].iloc[0]:.3f}-{s.frame['time'].iloc[-1]:.3f} s" for s in signals
+        )
+        raise DataError(
+            f"the trial files do not overlap in time within the requested window "
+            f"start_s={start_s}, end_s={end_s} ({spans})",
+            key="start_s/end_s",
+        )
+    # start on the first sample at or after t0 of a grid anchored at t0
+    return uniform_time(t0, t1, rate_hz)
+
+
+def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any], base_dir: str | Path = ".") -> PreprocessedTrial:
+    """Preprocess one subject's trial.
+
+    Parameters
+    ----------
+    subject
+        The subject's row of the subject sheet (``markers_file``, ``grf_file``,
+        ``external_loads_file``, ``emg_file``, ``coordinates_file``, ``model_file``,
+        ``start_s``, ``end_s``; absent values are None).
+    settings
+        The validated ``preprocess`` section of the config.
+    base_dir
+        Directory the sheet's relative file paths are relative to.
+    """
+    base = Path(base_dir)
+
+    def path_of(key: str) -> Path | None:
+        value = subject.get(key)
+        return None if not value else base / value
+
+    signals: list[_Signal] = []
+    bodies: dict[str, str] = {}
+    plates = None
+    markers_path = path_of("markers_file")
+    marker_signal = None
+    if markers_path is not None:
+        marker_signal, plates = _read_markers(markers_path, settings)
+        signals.append(marker_signal)
+    grf_path, loads_path = path_of("grf_file"), path_of("external_loads_file")
+    if grf_path is not None and loads_path is not None:
+        frame, bodies = _read_grf_storage(grf_path, loads_path)
+        signals.append(_process_grf(frame, settings, grf_path))
+    elif plates:
+        assert markers_path is not None and marker_signal is not None
+        frame = _plates_to_feet(plates, marker_signal.frame, settings, markers_path)
+        bodies = {f"grf_{s}": f"calcn_{s}" for s in ("r", "l")}
+        signals.append(_process_grf(frame, settings, markers_path))
+    emg_path = path_of("emg_file")
+    if emg_path is not None:
+        signals.append(_read_emg(emg_path, settings))
+    coords_path = path_of("coordinates_file")
+    if coords_path is not None:
+        model_path = path_of("model_file")
+        if model_path is None:
+            raise DataError("coordinates_file needs model_file to tell angles from translations", key="model_file")
+        signals.append(_read_coordinates(coords_path, model_path, settings))
+    if not signals:
+        raise DataError(
+            f"subject {subject.get('subject')!r} has no trial files (markers_file, grf_file, emg_file or "
+            "coordinates_file)",
+            key="subject",
+        )
+
+    grid = _common_grid(signals, float(settings["rate_hz"]), subject.get("start_s"), subject.get("end_s"))
+    parts = [resample_frame(s.frame, grid, kind="cubic").drop(columns="time") for s in signals]
+    trial = pd.concat([pd.DataFrame({"time": grid})] + parts, axis=1)
+    dupes = trial.columns[trial.columns.duplicated()].tolist()
+    if dupes:
+        raise DataError(f"the trial files share column names {dupes}", key="subject")
+    units = {"time": "s"}
+    for s in signals:
+        units.update(s.units)
+
+    events = events_frame([])
+    cycles = pd.DataFrame({"cycle": pd.Series(dtype="int64"), "percent": pd.Series(dtype="float64")})
+    grf_signal = next((s for s in signals if any(c.startswith("grf_") for c in s.frame.columns)), None)
+    if grf_signal is not None:
+        eset = settings["events"]
+        gframe = grf_signal.frame
+        inside = (gframe["time"] >= grid[0] - 1e-12) & (gframe["time"] <= grid[-1] + 1e-12)
+        gframe = gframe[inside]
+        vertical = {side: gframe[f"grf_{side}.fy"].to_numpy() for side in _sides(gframe)}
+        event_list = detect_gait_events(
+            gframe["time"].to_numpy(),
+            vertical,
+            threshold_n=eset["threshold_n"],
+            min_contact_s=eset["min_contact_s"],
+            min_swing_s=eset["min_swing_s"],
+        )
+        events = events_frame(event_list)
+        cset = settings["cycles"]
+        cycle_list = gait_cycles(event_list, side=cset["side"])
+        if cycle_list:
+            cycles = normalise_cycles(trial, cycle_list, n_points=int(cset["n_points"]))
+            stance = {c.index: (None if c.toe_off_s is None else 100.0 * (c.toe_off_s - c.start_s) / (c.end_s - c.start_s))
+                      for c in cycle_list}
+            cycles.attrs["stance_percent"] = stance
+
+    sources = {}
+    for key in ("markers_file", "grf_file", "external_loads_file", "emg_file", "coordinates_file", "model_file"):
+        p = path_of(key)
+        if p is not None:
+            sources[key] = {"path": str(subject[key]), "sha256": _sha256(p)}
+    metadata = {
+        "stage": "preprocess",
+        "stage_version": STAGE_VERSION,
+        "subject": subject.get("subject"),
+        "study": subject.get("study"),
+        "synthetic": bool(subject.get("synthetic", False)),
+        "sources": sources,
+        "config": {"preprocess": dict(settings)},
+        "applied_to_body": bodies,
+        "rate_hz": float(settings["rate_hz"]),
+        "n_events": int(len(events)),
+        "n_cycles": int(cycles["cycle"].nunique()) if len(cycles) else 0,
+    }
+    return PreprocessedTrial(trial=trial, units=units, events=events, cycles=cycles, metadata=metadata)
+
+
+def write_preprocessed(result: PreprocessedTrial, trial_path: str | Path, events_path: str | Path, cycles_path: str | Path) -> None:
+    """Write trial, events and normalised cycles as Parquet with units and provenance.
+
+    Each file is written atomically; if a later one fails, the earlier ones are removed so a
+    failed job never leaves a partial set of outputs.
+    """
+    written: list[Path] = []
+    try:
+        write_parquet(trial_path, result.trial, units=result.units, metadata=result.metadata)
+        written.append(Path(trial_path))
+        event_units = {"time": "s", "side": "1", "event": "1"}
+        write_parquet(events_path, result.events, units=event_units, metadata=result.metadata)
+        written.append(Path(events_path))
+        cycle_units = {"cycle": "1", "percent": "%"}
+        cycle_units.update({c: result.units[c] for c in result.cycles.columns if c in result.units})
+        cycle_meta = dict(result.metadata)
+        cycle_meta["stance_percent"] = {str(k): v for k, v in result.cycles.attrs.get("stance_percent", {}).items()}
+        write_parquet(cycles_path, result.cycles, units=cycle_units, metadata=cycle_meta)
+    except BaseException:
+        for path in written:
+            path.unlink(missing_ok=True)
+        raise

@@ -1,0 +1,10 @@
+"""Library stage versions.
+
+Each rule passes its stage's version as a ``params:`` value, so a numerical change in the
+library (bump the number here) reruns exactly the jobs of that stage. Kept free of heavy imports:
+the Snakefile reads it while parsing.
+"""
+
+STAGE_VERSIONS: dict[str, int] = {
+    "preprocess": 1,
+}
