@@ -31,10 +31,10 @@ run: setup
 	$(BIN)/snakemake --profile profiles/default --cores $(CORES)
 
 test: setup-test
-	$(BIN)/python -m pytest tests
+	$(BIN)/python -m pytest tests --ignore=tests/benchmarks
 
 bench: setup-test
-	$(BIN)/python -m pytest tests/benchmarks -q
+	$(BIN)/python -m pytest tests/benchmarks -q -s
 
 clean:
 	rm -rf results logs benchmarks .snakemake

@@ -13,14 +13,14 @@ from pathlib import Path
 import pytest
 import yaml
 
-from .conftest import SMALL_SHEET_ROWS, Workflow, _copy_workflow
+from tests.workflow_copy import SMALL_SHEET_ROWS, Workflow, copy_workflow
 
 pytestmark = pytest.mark.snakemake
 
 
 @pytest.fixture(scope="module")
 def finished_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    wf = _copy_workflow(tmp_path_factory.mktemp("finished"))
+    wf = copy_workflow(tmp_path_factory.mktemp("finished"))
     wf.write_sheet(SMALL_SHEET_ROWS)
     wf.snakemake("all")
     return wf.root

@@ -12,7 +12,7 @@ import yaml
 
 from gaitflow.io import read_parquet
 
-from .conftest import SMALL_SHEET_ROWS, Workflow
+from tests.workflow_copy import SMALL_SHEET_ROWS, Workflow
 
 pytestmark = pytest.mark.snakemake
 

@@ -1,4 +1,4 @@
-"""Fixtures for rule-level tests: a temporary copy of the workflow and a snakemake runner.
+"""Helpers for rule-level and end-to-end tests: a temporary copy of the workflow and a snakemake runner.
 
 Each test gets its own copy (Snakefile, rules, workflow, config, data), so runs and edits never
 touch the repository. Snakemake is run through its CLI with the interpreter running the tests.
@@ -14,9 +14,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-import pytest
-
-ROOT = Path(__file__).resolve().parents[2]
+ROOT = Path(__file__).resolve().parents[1]
 
 SHEET_HEADER = (
     "subject\tstudy\tbody_mass_kg\theight_m\tleg_length_m\twalking_speed_m_s\tstride_time_s\tmodel_file\t"
@@ -76,23 +74,9 @@ class Workflow:
         (self.root / "config/subjects.tsv").write_text("\n".join([SHEET_HEADER, *rows]) + "\n")
 
 
-def _copy_workflow(dest: Path) -> Workflow:
+def copy_workflow(dest: Path) -> Workflow:
     ignore = shutil.ignore_patterns("__pycache__", "*.pyc", "*.egg-info")
     shutil.copy2(ROOT / "Snakefile", dest / "Snakefile")
     for name in ("rules", "workflow", "config", "profiles", "data"):
         shutil.copytree(ROOT / name, dest / name, ignore=ignore)
     return Workflow(dest)
-
-
-@pytest.fixture
-def workflow_copy(tmp_path: Path) -> Workflow:
-    """A fresh copy of the workflow with the shipped sheet."""
-    return _copy_workflow(tmp_path)
-
-
-@pytest.fixture
-def small_workflow(tmp_path: Path) -> Workflow:
-    """A fresh copy with a small sheet (fast rule runs)."""
-    wf = _copy_workflow(tmp_path)
-    wf.write_sheet(SMALL_SHEET_ROWS)
-    return wf

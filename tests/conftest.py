@@ -1,0 +1,23 @@
+"""Shared fixtures: temporary copies of the workflow for rule-level and end-to-end tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.workflow_copy import SMALL_SHEET_ROWS, Workflow, copy_workflow
+
+
+@pytest.fixture
+def workflow_copy(tmp_path: Path) -> Workflow:
+    """A fresh copy of the workflow with the shipped sheet."""
+    return copy_workflow(tmp_path)
+
+
+@pytest.fixture
+def small_workflow(tmp_path: Path) -> Workflow:
+    """A fresh copy with a small sheet (fast rule runs)."""
+    wf = copy_workflow(tmp_path)
+    wf.write_sheet(SMALL_SHEET_ROWS)
+    return wf

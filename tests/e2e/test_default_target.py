@@ -1,0 +1,34 @@
+"""The default target on the shipped (quick) configuration: what `make run` schedules."""
+
+from __future__ import annotations
+
+import pytest
+
+from tests.workflow_copy import Workflow
+
+pytestmark = pytest.mark.snakemake
+
+
+def test_default_target_schedules_every_recorded_subject(workflow_copy: Workflow) -> None:
+    jobs = workflow_copy.scheduled()  # no target: rule all
+    scheduled = sorted((w["study"], w["subject"]) for rule, w in jobs if rule == "preprocess_trial")
+    assert scheduled == [
+        ("adaptive_ioc", "subject01"),
+        ("force_sharing", "ceinms_s06"),
+        ("force_sharing", "rajagopal_walk"),
+        ("tracking_formulations", "rajagopal_walk"),
+    ]
+    # synthetic participants have no recorded trial, so no preprocess job
+    assert not any(w.get("subject", "").startswith("p0") for _, w in jobs)
+
+
+@pytest.mark.parametrize("target", ["tracking_formulations", "force_sharing", "adaptive_ioc"])
+def test_each_study_is_a_target(workflow_copy: Workflow, target: str) -> None:
+    jobs = workflow_copy.scheduled(target)
+    studies = {w["study"] for rule, w in jobs if rule == "preprocess_trial"}
+    assert studies == {target}
+
+
+def test_full_preset_parses(workflow_copy: Workflow) -> None:
+    proc = workflow_copy.snakemake("--dry-run", "--configfile", "config/full.yaml")
+    assert "preprocess_trial" in proc.stdout
