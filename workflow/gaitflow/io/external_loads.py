@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
+from gaitflow.io._files import parse_xml
 from gaitflow.io.storage import Storage
 
 __all__ = ["ExternalForceSpec", "ExternalLoads", "ground_reactions", "read_external_loads"]
@@ -92,16 +93,7 @@ def read_external_loads(path: str | os.PathLike[str]) -> ExternalLoads:
     ``applied_to_body``/``force_identifier``.
     """
     path = Path(path)
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        line, column = exc.position
-        raise DataError(f"malformed XML: {exc}", path=path, line=line, column=column + 1) from exc
-    except OSError as exc:
-        raise DataError(f"cannot read file: {exc.strerror or exc}", path=path) from exc
-    loads = root if root.tag == "ExternalLoads" else root.find("ExternalLoads")
-    if loads is None:
-        raise DataError("no <ExternalLoads> element: not an ExternalLoads file", path=path)
+    loads = parse_xml(path, "ExternalLoads", "an ExternalLoads file")
 
     cutoff: float | None = None
     cutoff_text = _text(loads.find("lowpass_cutoff_frequency_for_load_kinematics"))

@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
+from gaitflow.io._files import read_lines
 
 __all__ = [
     "Storage",
@@ -244,11 +245,7 @@ def read_storage(
         time is accepted (RRA outputs repeat stamps).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise DataError(f"cannot read file: {exc.strerror or exc}", path=path) from exc
-    lines = text.splitlines()
+    lines = read_lines(path)
 
     end = next((i for i, ln in enumerate(lines) if ln.strip().lower() == "endheader"), None)
     if end is None:

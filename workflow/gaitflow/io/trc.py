@@ -21,6 +21,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
+from gaitflow.io._files import read_lines
 from gaitflow.io.storage import _write_text_atomic
 
 __all__ = ["MarkerTrajectories", "read_trc", "write_trc"]
@@ -113,11 +114,7 @@ def read_trc(path: str | os.PathLike[str]) -> MarkerTrajectories:
     the marker list, or time stamps inconsistent with ``DataRate`` (dropped frames).
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8", errors="replace")
-    except OSError as exc:
-        raise DataError(f"cannot read file: {exc.strerror or exc}", path=path) from exc
-    lines = text.splitlines()
+    lines = read_lines(path)
     if len(lines) < 5:
         raise DataError(
             f"truncated TRC file: {len(lines)} lines, expected 5 header lines and data",

@@ -24,6 +24,7 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
+from gaitflow.io._files import parse_xml
 from gaitflow.errors import DataError, ModelError
 
 __all__ = ["read_coordinate_motion_types"]
@@ -123,16 +124,7 @@ def read_coordinate_motion_types(osim_path: str | os.PathLike[str]) -> dict[str,
     malformed file and :class:`ModelError` for a joint type it does not know (named).
     """
     path = Path(osim_path)
-    try:
-        root = ET.parse(path).getroot()
-    except ET.ParseError as exc:
-        line, column = exc.position
-        raise DataError(f"malformed XML: {exc}", path=path, line=line, column=column + 1) from exc
-    except OSError as exc:
-        raise DataError(f"cannot read model: {exc.strerror or exc}", path=path) from exc
-    model = root if root.tag == "Model" else root.find("Model")
-    if model is None:
-        raise DataError("no <Model> element: not an OpenSim model file", path=path)
+    model = parse_xml(path, "Model", "an OpenSim model file")
 
     types: dict[str, str] = {}
     for joint in _joints(model):

@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
+from gaitflow.signal._checks import signal_columns
 from gaitflow.signal.events import HEEL_STRIKE, SIDES, TOE_OFF, GaitEvent
 from gaitflow.signal.resampling import TIME_TOLERANCE_S, resample_frame
 
@@ -104,12 +105,7 @@ def normalise_cycles(
         raise DataError(
             f"cycle indices repeat ({indices}); normalise the cycles of one side at a time", key="cycles"
         )
-    if time_column not in df.columns:
-        raise DataError(f"table has no time column {time_column!r}", key=time_column)
-    cols = [c for c in df.columns if c != time_column] if columns is None else list(columns)
-    missing = [c for c in cols if c not in df.columns]
-    if missing:
-        raise DataError(f"columns not in the table: {missing}", key=str(missing[0]))
+    cols = signal_columns(df, columns, time_column)
 
     t = df[time_column].to_numpy(dtype=float)
     t0, t1 = float(np.nanmin(t)), float(np.nanmax(t))

@@ -17,6 +17,7 @@ import pandas as pd
 from scipy import signal
 
 from gaitflow.errors import DataError
+from gaitflow.signal._checks import increasing_time, signal_columns
 
 __all__ = ["lowpass", "lowpass_frame", "sampling_rate"]
 
@@ -94,17 +95,8 @@ def sampling_rate(time: np.ndarray, name: str = "time", source: str | None = Non
     t = np.asarray(time, dtype=float)
     if t.ndim != 1 or t.size < 2:
         raise DataError(f"column {name!r} needs at least two samples to define a sampling rate", path=source, key=name)
-    if not np.isfinite(t).all():
-        raise DataError(f"column {name!r} contains NaN or infinite time stamps", path=source, key=name)
+    t = increasing_time(t, name, source)
     dt = np.diff(t)
-    if (dt <= 0).any():
-        i = int(np.flatnonzero(dt <= 0)[0])
-        raise DataError(
-            f"column {name!r} is not strictly increasing at row {i + 1} (t={t[i]:.6g} s followed by "
-            f"t={t[i + 1]:.6g} s); resample first (gaitflow.signal.resample_frame)",
-            path=source,
-            key=name,
-        )
     step = float(np.median(dt))
     worst = int(np.argmax(np.abs(dt - step)))
     if abs(dt[worst] - step) > UNIFORM_TOLERANCE * step:
@@ -141,12 +133,7 @@ def lowpass_frame(
         DataError: missing/non-numeric columns, NaN samples (named by column), or a time column
             that is not uniformly sampled.
     """
-    if time_column not in df.columns:
-        raise DataError(f"table has no time column {time_column!r}", key=time_column)
-    cols = [c for c in df.columns if c != time_column] if columns is None else list(columns)
-    missing = [c for c in cols if c not in df.columns]
-    if missing:
-        raise DataError(f"columns not in the table: {missing}", key=str(missing[0]))
+    cols = signal_columns(df, columns, time_column)
     for c in cols:
         if not pd.api.types.is_numeric_dtype(df[c]) or pd.api.types.is_bool_dtype(df[c]):
             raise DataError(f"column {c!r} is not numeric ({df[c].dtype})", key=str(c))

@@ -17,6 +17,7 @@ import pandas as pd
 from scipy.interpolate import CubicSpline
 
 from gaitflow.errors import DataError
+from gaitflow.signal._checks import increasing_time
 from gaitflow.signal.resampling import TIME_TOLERANCE_S
 
 __all__ = ["Gap", "find_gaps", "fill_gaps", "fill_marker_gaps", "marker_columns"]
@@ -78,20 +79,7 @@ def _span(gap: Gap) -> str:
 def _checked_time(df: pd.DataFrame, time_column: str, source: str | None) -> np.ndarray:
     if time_column not in df.columns:
         raise DataError(f"table has no time column {time_column!r}", path=source, key=time_column)
-    t = df[time_column].to_numpy(dtype=float)
-    if not np.isfinite(t).all():
-        i = int(np.flatnonzero(~np.isfinite(t))[0])
-        raise DataError(f"column {time_column!r} has a NaN time stamp at row {i + 1}", path=source, key=time_column)
-    dt = np.diff(t)
-    if (dt <= 0).any():
-        i = int(np.flatnonzero(dt <= 0)[0])
-        raise DataError(
-            f"column {time_column!r} is not strictly increasing at row {i + 2} (t={t[i]:.6g} s followed by "
-            f"t={t[i + 1]:.6g} s); resample first (gaitflow.signal.resample_frame)",
-            path=source,
-            key=time_column,
-        )
-    return t
+    return increasing_time(df[time_column].to_numpy(dtype=float), time_column, source)
 
 
 def _checked_columns(
