@@ -8,6 +8,14 @@ import pytest
 
 from tests.workflow_copy import SMALL_SHEET_ROWS, Workflow, copy_workflow
 
+try:  # OpenSim (test-only reference) writes opensim.log wherever it loads a model: not into data/
+    import opensim
+
+    opensim.Logger.removeFileSink()
+    opensim.Logger.setLevelString("warn")
+except ImportError:
+    pass
+
 
 @pytest.fixture
 def workflow_copy(tmp_path: Path) -> Workflow:
