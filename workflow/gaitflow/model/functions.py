@@ -16,10 +16,11 @@ the opensim Python package in the unit tests:
 
 ``SimmSpline`` (``NaturalCubicSpline`` and ``natCubicSpline`` are registered by OpenSim 4 as
     aliases of it): the SIMM cubic spline (Forsythe, Malcolm & Moler ``spline``): an
-    interpolating C2 cubic whose end conditions match the third derivative at each end to
-    that of the cubic through the first (last) four points; with three points the end
-    conditions degenerate to a parabola-like fit (zero right-hand side), with two points it
-    is the straight line. Knot spacings are floored at ``TINY_NUMBER = 1e-7``. Outside
+    interpolating C2 cubic whose end conditions set the third derivative at each end to
+    that of the cubic through the first (last) four points (divided differences); with three
+    points that third derivative is zero, so the spline is the interpolating parabola; with
+    two points it is the straight line. Knot spacings are floored at
+    ``TINY_NUMBER = 1e-7`` (gaitflow requires strictly increasing x). Outside
     ``[x[0], x[-1]]`` it continues along the **tangent line** at the end knot: value
     ``y0 + (x - x0) * b0``, first derivative ``b0``, second derivative 0. Within
     ``ROUNDOFF_ERROR = 2e-13`` inside an end knot OpenSim returns the knot's own values
@@ -34,7 +35,17 @@ the opensim Python package in the unit tests:
     ``a x^2 + b x + c``), evaluated by Horner's scheme.
 ``LinearFunction``: ``<coefficients>slope intercept</coefficients>``.
 ``Constant``: ``<value>``.
-``MultiplierFunction``: ``scale * inner(x)`` (derivatives scaled likewise).
+``MultiplierFunction``: ``scale * inner(x)`` (derivatives scaled likewise); OpenSim reads
+    the inner function only from a ``<function>`` wrapper, in 3.x and 4.x files alike.
+
+XML layouts: OpenSim 4 writes a TransformAxis function as ``<SimmSpline name="function">``,
+OpenSim 3 as ``<function><SimmSpline>..``; MovingPathPoint locations, coupler functions and
+MultiplierFunction inners are wrapped in every version (``<x_location><SimmSpline>..``).
+:func:`find_function` accepts either layout for any holder.
+
+casadi is imported on the first symbolic evaluation only, so the numeric path also works in
+a process that cannot load casadi (e.g. one that loaded the opensim wheel, which bundles a
+libcasadi of the same soname).
 
 Anything else (``GCVSpline``, ``StepFunction``, ``Sine``, ...) is a :class:`ModelError`:
 gaitflow does not evaluate a function it cannot reproduce exactly.
@@ -868,10 +879,12 @@ def find_function(
 
     ``parent`` is the element that holds the function, in any of OpenSim's layouts: a
     wrapper (``<function>``, ``<x_location>``, ``<coupled_coordinates_function>``) whose
-    child is the function; or the owner (``<TransformAxis>``, ``<CoordinateCouplerConstraint>``,
-    ``<MultiplierFunction>``) holding it as ``<SimmSpline name="function">`` (OpenSim 4) or
-    wrapped, ``<function><SimmSpline>..`` (OpenSim 3). For an owner with several functions
-    (``<MovingPathPoint>``), pass the property ``name`` (``"x_location"``).
+    child is the function; or the owner (``<TransformAxis>``, ``<CoordinateCouplerConstraint>``)
+    holding it as ``<SimmSpline name="function">`` (OpenSim 4 TransformAxis) or wrapped,
+    ``<function><SimmSpline>..`` (OpenSim 3; coupler functions in every version). For an
+    owner with several functions (``<MovingPathPoint>``), pass the property ``name``
+    (``"x_location"``); several candidates without ``name`` are a DataError. A wrapper
+    holding an unknown element is read as a function (so it is a ModelError naming it).
     """
     if name is not None:
         element = _property_function(parent, name, source)

@@ -194,17 +194,6 @@ def _axis_rotation(axis: np.ndarray, angle: float) -> np.ndarray:
     return pin.AngleAxis(angle, axis / np.linalg.norm(axis)).toRotationMatrix()
 
 
-def _is_constant(f: Function) -> bool:
-    name = type(f).__name__
-    return name == "Constant"
-
-
-def _is_identity(f: Function) -> bool:
-    """LinearFunction with slope 1 and intercept 0 (checked by evaluation: type-agnostic)."""
-    xs = np.array([-2.0, -0.3, 0.0, 0.7, 3.0])
-    return bool(np.allclose(f(xs), xs, rtol=0, atol=1e-15) and np.allclose(f.derivative(xs, 1), 1.0, atol=1e-15))
-
-
 # --------------------------------------------------------------------------------------------
 # the model
 # --------------------------------------------------------------------------------------------
@@ -666,7 +655,7 @@ class _Parser:
             if norm == 0.0:
                 raise self.error(f"{owner} has a zero transform axis")
             axis = axis / norm
-            if cname is None or _is_constant(function):
+            if cname is None or function.is_constant:
                 value = float(function(0.0))
                 if value == 0.0:
                     return
@@ -689,7 +678,7 @@ class _Parser:
         for c in coords:
             if c.motion_type:
                 continue
-            kinds = {("revolute" if a.kind == "revolute" else "prismatic", _is_identity(a.function))
+            kinds = {("revolute" if a.kind == "revolute" else "prismatic", a.function.is_identity)
                      for a in chain if isinstance(a, Axis) and a.coordinate == c.name}
             if kinds == {("revolute", True)}:
                 c.motion_type = "rotational"
