@@ -6,3 +6,4 @@
 rule tracking_formulations:
     input:
         preprocess_targets("tracking_formulations"),
+        kinematics_targets("tracking_formulations"),

@@ -37,10 +37,25 @@ def stage_config(section):
     return canonical(config[section])
 
 
-def subject_row(wildcards):
-    """The subject's sheet row as plain values (stable repr, so params compare exactly)."""
-    row = SHEET.row(wildcards.study, wildcards.subject)
-    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in sorted(row.items())}
+#: Sheet columns each stage reads (so editing e.g. `notes` or `height_m` reruns only what uses it).
+STAGE_COLUMNS = {
+    "preprocess": ("subject", "study", "synthetic", "model_file", "markers_file", "grf_file",
+                   "external_loads_file", "emg_file", "coordinates_file", "start_s", "end_s"),
+    "model": ("subject", "study", "body_mass_kg", "height_m", "leg_length_m", "model_file", "static_file",
+              "scale_setup_file"),
+}
+
+
+def subject_params(stage):
+    """Params function: the columns of the subject's sheet row that ``stage`` reads, as plain
+    values in a fixed order (stable repr, so params compare exactly)."""
+
+    def params(wildcards):
+        row = SHEET.row(wildcards.study, wildcards.subject)
+        return {k: (None if isinstance(row[k], float) and math.isnan(row[k]) else row[k])
+                for k in sorted(STAGE_COLUMNS[stage])}
+
+    return params
 
 
 def subject_files(wildcards):
@@ -49,9 +64,36 @@ def subject_files(wildcards):
     return {col: row[col] for col in SUBJECT_FILE_COLUMNS if row.get(col)}
 
 
+def model_files(wildcards):
+    """Files the model stage reads: the generic model, and the static trial + scale setup."""
+    row = SHEET.row(wildcards.study, wildcards.subject)
+    return {col: row[col] for col in ("model_file", "static_file", "scale_setup_file") if row.get(col)}
+
+
+def ik_tasks_file(wildcards):
+    """The subject's IK task weights file, if the sheet names one."""
+    row = SHEET.row(wildcards.study, wildcards.subject)
+    return [row["ik_tasks_file"]] if row.get("ik_tasks_file") else []
+
+
+def study_subjects(study):
+    """Every subject of a study (recorded or synthetic)."""
+    return SHEET.subjects(study) if study_enabled(study) else []
+
+
 def preprocess_targets(study):
     return expand(
         "results/preprocess/{study}/{subject}/trial.parquet",
         study=study,
         subject=trial_subjects(study),
+    )
+
+
+def kinematics_targets(study):
+    """Per-subject foundation of a study: models of all subjects; IK and ID of recorded ones."""
+    return expand("results/model/{study}/{subject}/model.json", study=study, subject=study_subjects(study)) + expand(
+        "results/kinematics/{study}/{subject}/{table}.parquet",
+        study=study,
+        subject=trial_subjects(study),
+        table=("ik", "id"),
     )

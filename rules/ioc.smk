@@ -6,3 +6,4 @@
 rule adaptive_ioc:
     input:
         preprocess_targets("adaptive_ioc"),
+        kinematics_targets("adaptive_ioc"),

@@ -11,7 +11,7 @@ rule preprocess_trial:
         events="results/preprocess/{study}/{subject}/events.parquet",
         cycles="results/preprocess/{study}/{subject}/cycles.parquet",
     params:
-        subject=subject_row,
+        subject=subject_params("preprocess"),
         settings=stage_config("preprocess"),
         stage_version=STAGE_VERSIONS["preprocess"],
     log:

@@ -159,6 +159,139 @@ def read_trc(path: str) -> dict:
     return {"rows": table.getNumRows(), "columns": table.getNumColumns(), "first": np.array(_vec3(first))}
 
 
+def multivariate_polynomial(coefficients: list[float], dimension: int, order: int, points: list[list[float]]) -> dict:
+    """OpenSim's MultivariatePolynomialFunction value at points."""
+    osim = _osim()
+    f = osim.MultivariatePolynomialFunction(osim.Vector(coefficients), dimension, order)
+    return {"values": np.array([f.calcValue(osim.Vector(p)) for p in points])}
+
+
+def _muscle_table(model) -> dict:
+    """Optimal fiber length, tendon slack length, max isometric force of every muscle."""
+    muscles = model.getMuscles()
+    return {muscles.get(i).getName(): (muscles.get(i).getOptimalFiberLength(),
+                                       muscles.get(i).getTendonSlackLength(),
+                                       muscles.get(i).getMaxIsometricForce())
+            for i in range(muscles.getSize())}
+
+
+def scale_tool(setup: str, model: str, output_model: str, marker_file: str | None = None,
+               scaling_order: list[str] | None = None, mass: float | None = None,
+               preserve_mass_distribution: bool | None = None, time_range: list[float] | None = None,
+               generic_out: str | None = None, scale_file: str | None = None) -> dict:
+    """OpenSim's ScaleTool (ModelScaler only, MarkerPlacer off) from the setup file ``setup``
+    with the generic ``model``; settings given here override the setup's. Writes the scaled
+    model to ``output_model`` (and, with ``generic_out``, the generic model as OpenSim 4 prints
+    it). Returns the scale factors OpenSim's own ModelScaler functions compute for the
+    generic model (full precision: computeMeasurementScaleFactor + Measurement.applyScaleFactor
+    + the manual ScaleSet, in the scaling order), the 6-digit output scale file's factors,
+    per-measurement factors, muscle parameters before/after and the muscles' default-pose lengths."""
+    osim = _osim()
+    tool = osim.ScaleTool(setup)
+    tool.setPathToSubject("")
+    if mass is not None:
+        tool.setSubjectMass(float(mass))
+    maker = tool.getGenericModelMaker()
+    maker.setModelFileName(model)
+    maker.setMarkerSetFileName("Unassigned")
+    scaler = tool.getModelScaler()
+    scaler.setApply(True)
+    if marker_file is not None:
+        scaler.setMarkerFileName(marker_file)
+    if scaling_order is not None:
+        order = osim.ArrayStr()
+        for item in scaling_order:
+            order.append(item)
+        scaler.setScalingOrder(order)
+    if preserve_mass_distribution is not None:
+        scaler.setPreserveMassDist(bool(preserve_mass_distribution))
+    if time_range is not None:
+        tr = osim.ArrayDouble()
+        tr.append(float(time_range[0]))
+        tr.append(float(time_range[1]))
+        scaler.setTimeRange(tr)
+    scale_file = scale_file or str(Path(output_model).with_suffix(".scaleset.xml"))
+    scaler.setOutputModelFileName(output_model)
+    scaler.setOutputScaleFileName(scale_file)
+    tool.getMarkerPlacer().setApply(False)
+    tool.run()  # returns False because the MarkerPlacer is off
+    if not Path(output_model).exists():
+        raise RuntimeError("ScaleTool did not write the scaled model")
+
+    generic = osim.Model(model)
+    if generic_out is not None:
+        generic.printToXML(generic_out)
+    state = generic.initSystem()
+    generic.realizePosition(state)
+    names = ["ground"] + [generic.getBodySet().get(i).getName() for i in range(generic.getBodySet().getSize())]
+    scale_set = osim.ScaleSet()
+    for name in names:
+        sc = osim.Scale()
+        sc.setSegmentName(name)
+        sc.setScaleFactors(osim.Vec3(1.0, 1.0, 1.0))
+        sc.setApply(True)
+        scale_set.cloneAndAppend(sc)
+    measurement_factors = {}
+    order = scaler.getScalingOrder()
+    for k in range(order.getSize()):
+        if order.get(k) == "measurements":
+            data = osim.MarkerData(scaler.getMarkerFileName())
+            data.convertToUnits(generic.getLengthUnits())
+            mset = scaler.getMeasurementSet()
+            for j in range(mset.getSize()):
+                meas = mset.get(j)
+                if not meas.getApply():
+                    continue
+                f = scaler.computeMeasurementScaleFactor(state, generic, data, meas)
+                measurement_factors[meas.getName()] = f
+                if not np.isnan(f):
+                    meas.applyScaleFactor(f, scale_set)
+        elif order.get(k) == "manualScale":
+            manual = scaler.getScaleSet()
+            for j in range(manual.getSize()):
+                if manual.get(j).getApply():
+                    for i in range(scale_set.getSize()):
+                        if scale_set.get(i).getSegmentName() == manual.get(j).getSegmentName():
+                            scale_set.get(i).setScaleFactors(manual.get(j).getScaleFactors())
+    factors = {scale_set.get(i).getSegmentName(): np.array(_vec3(scale_set.get(i).getScaleFactors()))
+               for i in range(scale_set.getSize())}
+    printed = osim.ScaleSet(scale_file)
+    printed_factors = {printed.get(i).getSegmentName(): np.array(_vec3(printed.get(i).getScaleFactors()))
+                       for i in range(printed.getSize())}
+
+    scaled = osim.Model(output_model)
+    scaled_state = scaled.initSystem()
+    generic_lengths, scaled_lengths = {}, {}
+    for m, s, out in ((generic, state, generic_lengths), (scaled, scaled_state, scaled_lengths)):
+        m.realizePosition(s)
+        muscles = m.getMuscles()
+        for i in range(muscles.getSize()):
+            out[muscles.get(i).getName()] = muscles.get(i).getLength(s)
+    return {
+        "factors": factors,
+        "printed_factors": printed_factors,
+        "measurement_factors": measurement_factors,
+        "generic_muscles": _muscle_table(generic),
+        "scaled_muscles": _muscle_table(scaled),
+        "generic_lengths": generic_lengths,
+        "scaled_lengths": scaled_lengths,
+        "generic_mass": generic.getTotalMass(state),
+        "scaled_mass": scaled.getTotalMass(scaled_state),
+        "output_model": output_model,
+    }
+
+
+def muscle_lengths(model: str, states: list[dict], muscles: list[str]) -> dict:
+    """GeometryPath lengths (m) of ``muscles`` at each state ({'values': {coordinate: value}})."""
+    osim, m, state = _load(model, disable_forces=False)
+    out = []
+    for s in states:
+        _set(m, state, s["values"], {})
+        m.realizePosition(state)
+        out.append({name: osim.Muscle.safeDownCast(m.getForceSet().get(name)).getLength(state) for name in muscles})
+    return {"lengths": out}
+
+
 def main(argv: list[str]) -> int:
     name, args_path, out_path = argv
     kwargs = json.loads(Path(args_path).read_text())

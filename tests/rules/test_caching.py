@@ -43,9 +43,21 @@ def test_finished_run_schedules_nothing(run_copy: Workflow) -> None:
 
 def test_editing_one_row_reruns_only_that_subject(run_copy: Workflow) -> None:
     rows = list(SMALL_SHEET_ROWS)
-    rows[0] = rows[0].replace("\t72.6\t", "\t73.0\t")  # subject01 body mass
+    rows[0] = rows[0].replace("\t72.6\t", "\t73.0\t")  # subject01 body mass: model, IK, ID rerun
     run_copy.write_sheet(rows)
-    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "adaptive_ioc", "subject01")]
+    assert _subjects(run_copy.scheduled("all")) == [
+        ("inverse_dynamics", "adaptive_ioc", "subject01"),
+        ("inverse_kinematics", "adaptive_ioc", "subject01"),
+        ("scale_model", "adaptive_ioc", "subject01"),
+    ]
+
+
+def test_editing_notes_reruns_nothing(run_copy: Workflow) -> None:
+    rows = list(SMALL_SHEET_ROWS)
+    rows[0] = rows[0].replace("\tsubject01", "\tsubject01, re-checked", 1)  # the notes column (last)
+    assert rows[0] != SMALL_SHEET_ROWS[0]
+    run_copy.write_sheet(rows)
+    assert run_copy.scheduled("all") == []
 
 
 def test_reordering_rows_reruns_nothing(run_copy: Workflow) -> None:
@@ -57,7 +69,9 @@ def test_editing_one_raw_file_reruns_only_that_subject(run_copy: Workflow) -> No
     emg = run_copy.root / "data/ceinms_rt_subject06_walk45/walk45/emgFilt.sto"
     lines = emg.read_text().splitlines(keepends=True)
     emg.write_text("".join(lines[:-1]))  # drop the last sample: a real edit of the raw data
-    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "force_sharing", "ceinms_s06")]
+    scheduled = _subjects(run_copy.scheduled("all"))
+    assert {s[1:] for s in scheduled} == {("force_sharing", "ceinms_s06")}
+    assert ("preprocess_trial", "force_sharing", "ceinms_s06") in scheduled
 
 
 def test_editing_unrelated_config_reruns_nothing(run_copy: Workflow) -> None:
@@ -74,16 +88,18 @@ def test_editing_preprocess_config_reruns_every_trial(run_copy: Workflow) -> Non
     config = yaml.safe_load(path.read_text())
     config["preprocess"]["grf"]["lowpass_hz"] = 10.0
     path.write_text(yaml.safe_dump(config))
-    assert _subjects(run_copy.scheduled("all")) == [
+    scheduled = _subjects(run_copy.scheduled("all"))
+    assert [s for s in scheduled if s[0] == "preprocess_trial"] == [
         ("preprocess_trial", "adaptive_ioc", "subject01"),
         ("preprocess_trial", "force_sharing", "ceinms_s06"),
     ]
+    assert not any(s[0] == "scale_model" for s in scheduled)
 
 
 def test_adding_a_subject_schedules_only_the_new_one(run_copy: Workflow) -> None:
     new = SMALL_SHEET_ROWS[1].replace("ceinms_s06", "ceinms_s06_late").replace("\t0\t4\t", "\t4\t8\t")
     run_copy.write_sheet([*SMALL_SHEET_ROWS, new])
-    assert _subjects(run_copy.scheduled("all")) == [("preprocess_trial", "force_sharing", "ceinms_s06_late")]
+    assert {s[1:] for s in _subjects(run_copy.scheduled("all"))} == {("force_sharing", "ceinms_s06_late")}
 
 
 def test_synthetic_subject_has_no_preprocess_job(finished_run: Path) -> None:

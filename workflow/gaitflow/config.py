@@ -39,6 +39,8 @@ SUBJECT_FILE_COLUMNS = (
     "emg_file",
     "coordinates_file",
     "static_file",
+    "scale_setup_file",
+    "ik_tasks_file",
 )
 
 _TRUE = {"yes", "true", "1", "y"}

@@ -7,4 +7,7 @@ the Snakefile reads it while parsing.
 
 STAGE_VERSIONS: dict[str, int] = {
     "preprocess": 1,
+    "model": 1,
+    "inverse_kinematics": 1,
+    "inverse_dynamics": 1,
 }

@@ -87,6 +87,32 @@ properties:
         properties:
           side: {enum: [r, l], default: r}
           n_points: {type: integer, minimum: 2, default: 101}
+  model:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: model import and scaling (rule scale_model)
+    properties:
+      preserve_mass_distribution: {type: boolean, default: true}
+  kinematics:
+    type: object
+    additionalProperties: false
+    default: {}
+    properties:
+      ik:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          tolerance: {type: number, exclusiveMinimum: 0, default: 1.0e-10, description: "least-squares xtol/ftol/gtol"}
+          max_iterations: {type: integer, minimum: 1, default: 200, description: "function evaluations per frame"}
+      id:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: 6.0, description: "coordinate filter before differentiation (Hz)"}
+          order: {type: integer, minimum: 1, maximum: 8, default: 4}
   studies:
     type: object
     additionalProperties: false

@@ -25,6 +25,8 @@ properties:
   emg_file: {type: string, pattern: "\\.(mot|sto)$"}
   coordinates_file: {type: string, pattern: "\\.(mot|sto)$", description: "joint coordinates from an earlier IK (used where no markers exist)"}
   static_file: {type: string, pattern: "\\.(trc|c3d)$"}
+  scale_setup_file: {type: string, pattern: "\\.xml$", description: "OpenSim ScaleTool setup (measurement set) for marker-based scaling"}
+  ik_tasks_file: {type: string, pattern: "\\.xml$", description: "OpenSim IK setup or IKTaskSet with marker weights"}
   start_s: {type: number, minimum: 0}
   end_s: {type: number, exclusiveMinimum: 0}
   synthetic:

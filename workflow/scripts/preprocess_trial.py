@@ -27,5 +27,4 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
         )
 
 
-if __name__ == "__main__" or "snakemake" in globals():
-    main(snakemake)  # noqa: F821 - injected by Snakemake
+main(snakemake)  # noqa: F821 - injected by Snakemake

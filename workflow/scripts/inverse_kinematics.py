@@ -1,0 +1,22 @@
+"""Rule inverse_kinematics: trial.parquet + model.json -> ik.parquet."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.kinematics.stages import run_inverse_kinematics  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        tasks = snakemake.input.tasks if len(snakemake.input.tasks) else None
+        out = run_inverse_kinematics(snakemake.input.trial, snakemake.input.model, snakemake.params.settings, tasks)
+        write_parquet(snakemake.output.ik, out.table, units=out.units, metadata=out.metadata)
+        log.info("IK from %s: %d frames; solver %s", out.metadata["source"], len(out.table),
+                 out.metadata.get("solver", {}))
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
