@@ -31,6 +31,11 @@ preprocess:
     side: r                   # cycles run from heel strike to heel strike of this foot
     n_points: 101             # samples per normalised cycle (0..100 %)
 
+muscles:
+  frame_step: 2               # quick preset: every 2nd IK frame for lengths and moment arms
+  polynomial_order: 5
+  samples: 150
+
 studies:
   tracking_formulations:
     enabled: true

@@ -2,6 +2,9 @@
 # Only the keys that differ from config/config.yaml are given; the rest keep their values.
 preprocess:
   rate_hz: 100.0
+muscles:
+  frame_step: 1
+  samples: 500
 studies:
   tracking_formulations:
     enabled: true

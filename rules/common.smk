@@ -58,6 +58,13 @@ def subject_params(stage):
     return params
 
 
+def model_settings(wildcards):
+    """The model stage's settings for the subject's study (the max-isometric-force method resolved)."""
+    settings = stage_config("model")
+    settings["max_isometric_force"] = settings["max_isometric_force"][wildcards.study]
+    return settings
+
+
 def subject_files(wildcards):
     """Input files named in the subject's row (only those present)."""
     row = SHEET.row(wildcards.study, wildcards.subject)
@@ -96,4 +103,4 @@ def kinematics_targets(study):
         study=study,
         subject=trial_subjects(study),
         table=("ik", "id"),
-    )
+    ) + expand("results/muscles/{study}/{subject}/geometry.parquet", study=study, subject=trial_subjects(study))

@@ -178,14 +178,18 @@ def _muscle_table(model) -> dict:
 def scale_tool(setup: str, model: str, output_model: str, marker_file: str | None = None,
                scaling_order: list[str] | None = None, mass: float | None = None,
                preserve_mass_distribution: bool | None = None, time_range: list[float] | None = None,
-               generic_out: str | None = None, scale_file: str | None = None) -> dict:
+               generic_out: str | None = None, scale_file: str | None = None,
+               setup_out: str | None = None) -> dict:
     """OpenSim's ScaleTool (ModelScaler only, MarkerPlacer off) from the setup file ``setup``
     with the generic ``model``; settings given here override the setup's. Writes the scaled
-    model to ``output_model`` (and, with ``generic_out``, the generic model as OpenSim 4 prints
-    it). Returns the scale factors OpenSim's own ModelScaler functions compute for the
-    generic model (full precision: computeMeasurementScaleFactor + Measurement.applyScaleFactor
-    + the manual ScaleSet, in the scaling order), the 6-digit output scale file's factors,
-    per-measurement factors, muscle parameters before/after and the muscles' default-pose lengths."""
+    model to ``output_model`` (with ``generic_out`` also the generic model as OpenSim 4 prints
+    it, with ``setup_out`` the setup as configured here, in OpenSim 4's format).
+
+    Returns the scale factors OpenSim's own ModelScaler functions compute for the generic
+    model at full precision (computeMeasurementScaleFactor + Measurement.applyScaleFactor +
+    the manual ScaleSet, in the scaling order), the 6-digit output scale file's factors, the
+    per-measurement factors, the muscle parameters before/after and the muscles' default-pose
+    lengths in both models."""
     osim = _osim()
     tool = osim.ScaleTool(setup)
     tool.setPathToSubject("")
@@ -214,6 +218,8 @@ def scale_tool(setup: str, model: str, output_model: str, marker_file: str | Non
     scaler.setOutputModelFileName(output_model)
     scaler.setOutputScaleFileName(scale_file)
     tool.getMarkerPlacer().setApply(False)
+    if setup_out is not None:
+        tool.printToXML(setup_out)
     tool.run()  # returns False because the MarkerPlacer is off
     if not Path(output_model).exists():
         raise RuntimeError("ScaleTool did not write the scaled model")

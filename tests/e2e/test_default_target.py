@@ -18,8 +18,11 @@ def test_default_target_schedules_every_recorded_subject(workflow_copy: Workflow
         ("force_sharing", "rajagopal_walk"),
         ("tracking_formulations", "rajagopal_walk"),
     ]
-    # synthetic participants have no recorded trial, so no preprocess job
-    assert not any(w.get("subject", "").startswith("p0") for _, w in jobs)
+    # synthetic participants have no recorded trial: a scaled model, nothing from data
+    synthetic = sorted({rule for rule, w in jobs if w.get("subject", "").startswith(("p0", "p1"))})
+    assert synthetic == ["scale_model"]
+    models = sorted(w["subject"] for rule, w in jobs if rule == "scale_model" and w["study"] == "adaptive_ioc")
+    assert models == sorted(["subject01", *(f"p{i:02d}" for i in range(1, 11))])
 
 
 @pytest.mark.parametrize("target", ["tracking_formulations", "force_sharing", "adaptive_ioc"])

@@ -48,6 +48,7 @@ def test_editing_one_row_reruns_only_that_subject(run_copy: Workflow) -> None:
     assert _subjects(run_copy.scheduled("all")) == [
         ("inverse_dynamics", "adaptive_ioc", "subject01"),
         ("inverse_kinematics", "adaptive_ioc", "subject01"),
+        ("muscle_geometry", "adaptive_ioc", "subject01"),
         ("scale_model", "adaptive_ioc", "subject01"),
     ]
 

@@ -10,4 +10,5 @@ STAGE_VERSIONS: dict[str, int] = {
     "model": 1,
     "inverse_kinematics": 1,
     "inverse_dynamics": 1,
+    "muscle_geometry": 1,
 }

@@ -94,6 +94,16 @@ properties:
     description: model import and scaling (rule scale_model)
     properties:
       preserve_mass_distribution: {type: boolean, default: true}
+      specific_tension_pa: {type: number, exclusiveMinimum: 0, default: 600000.0, description: "muscle specific tension for Handsfield forces (Pa)"}
+      max_isometric_force:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: "per study: 'model' keeps the generic model's forces, 'handsfield' derives them from height and mass (Handsfield et al. 2014)"
+        properties:
+          tracking_formulations: {enum: [model, handsfield], default: model}
+          force_sharing: {enum: [model, handsfield], default: model}
+          adaptive_ioc: {enum: [model, handsfield], default: handsfield}
   kinematics:
     type: object
     additionalProperties: false
@@ -113,6 +123,17 @@ properties:
         properties:
           lowpass_hz: {type: ["number", "null"], exclusiveMinimum: 0, default: 6.0, description: "coordinate filter before differentiation (Hz)"}
           order: {type: integer, minimum: 1, maximum: 8, default: 4}
+  muscles:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: muscle geometry over the motion and its polynomial surrogates (rule muscle_geometry)
+    properties:
+      frame_step: {type: integer, minimum: 1, default: 1, description: "use every n-th IK frame"}
+      polynomial_order: {type: integer, minimum: 1, maximum: 9, default: 5}
+      samples: {type: integer, minimum: 0, default: 300, description: "random coordinate samples for the fit"}
+      margin: {type: number, minimum: 0, default: 0.1, description: "widening of the motion's coordinate box (rad/m)"}
+      seed: {type: integer, default: 0}
   studies:
     type: object
     additionalProperties: false

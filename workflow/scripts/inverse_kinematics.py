@@ -12,7 +12,7 @@ from gaitflow.kinematics.stages import run_inverse_kinematics  # noqa: E402
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
     with rule_logging(snakemake) as log:
-        tasks = snakemake.input.tasks if len(snakemake.input.tasks) else None
+        tasks = snakemake.input.tasks[0] if len(snakemake.input.tasks) else None
         out = run_inverse_kinematics(snakemake.input.trial, snakemake.input.model, snakemake.params.settings, tasks)
         write_parquet(snakemake.output.ik, out.table, units=out.units, metadata=out.metadata)
         log.info("IK from %s: %d frames; solver %s", out.metadata["source"], len(out.table),

@@ -1,4 +1,4 @@
-"""Rule scale_model: the subject's OpenSim model, scaled as its data allow -> model.json."""
+"""Rule scale_model: the subject's OpenSim model, scaled as its data allow -> model.json, muscles."""
 
 import sys
 from pathlib import Path
@@ -6,15 +6,16 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import rule_logging  # noqa: E402
 
-from gaitflow.model.stages import build_subject_model  # noqa: E402
+from gaitflow.model.stages import build_subject_model, write_subject_model  # noqa: E402
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
     with rule_logging(snakemake) as log:
-        model, meta = build_subject_model(snakemake.params.subject, snakemake.params.settings, base_dir=".")
-        model.save(snakemake.output.model)
-        log.info("%s: %s, %d independent coordinates, %.3f kg", model.name, meta["scaling"],
-                 len(model.independent), model.total_mass)
+        result = build_subject_model(snakemake.params.subject, snakemake.params.settings, base_dir=".")
+        write_subject_model(result, snakemake.output.model, snakemake.output.muscles, snakemake.output.parameters)
+        log.info("%s: scaling %s, %d independent coordinates, %.3f kg, %d muscles (%s)", result.model.name,
+                 result.metadata["scaling"], len(result.model.independent), result.model.total_mass,
+                 len(result.paths), result.metadata["max_isometric_force"])
 
 
 main(snakemake)  # noqa: F821 - injected by Snakemake

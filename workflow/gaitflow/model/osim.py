@@ -499,7 +499,7 @@ class _Parser:
         """(body, X_body_frame) of a frame path like '/bodyset/femur_r', 'femur_r_offset', '/ground'."""
         ref = ref.strip()
         key = ref.rstrip("/").split("/")[-1] if ref else ref
-        if ref in ("/ground", "ground", "../ground"):
+        if key == GROUND:  # '/ground', 'ground', or relative paths such as '../../../ground'
             return GROUND, pin.SE3.Identity()
         if key in self.frames:
             return self.frames[key]
@@ -730,8 +730,8 @@ class _Parser:
             ref = _text(element.find("socket_parent_frame")) or _text(element.find("body"))
             if ref is None:
                 raise self.error(f"marker {name!r} names no body")
-            if ref.rstrip("/").split("/")[-1] not in self.bodies and ref not in ("/ground", "ground") \
-                    and ref.rstrip("/").split("/")[-1] not in self.frames:
+            last = ref.rstrip("/").split("/")[-1]
+            if last not in self.bodies and last != GROUND and last not in self.frames:
                 raise self.error(f"marker {name!r} is on body {ref!r}, which the model does not have")
             body, x = self.resolve_frame(ref, f"marker {name!r}")
             loc = _floats(element.find("location"), 3, what=f"marker {name}.location")
