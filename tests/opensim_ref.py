@@ -298,6 +298,21 @@ def muscle_lengths(model: str, states: list[dict], muscles: list[str]) -> dict:
     return {"lengths": out}
 
 
+def moment_arms(model: str, states: list[dict], pairs: list[list[str]]) -> dict:
+    """OpenSim's Muscle::computeMomentArm for (muscle, coordinate) pairs at each state."""
+    osim, m, state = _load(model, disable_forces=False)
+    out = []
+    for s in states:
+        _set(m, state, s["values"], {})
+        m.realizePosition(state)
+        row = {}
+        for muscle, coordinate in pairs:
+            mus = osim.Muscle.safeDownCast(m.getForceSet().get(muscle))
+            row[f"{muscle}.{coordinate}"] = mus.computeMomentArm(state, m.getCoordinateSet().get(coordinate))
+        out.append(row)
+    return {"moment_arms": out}
+
+
 def main(argv: list[str]) -> int:
     name, args_path, out_path = argv
     kwargs = json.loads(Path(args_path).read_text())

@@ -94,3 +94,25 @@ def test_surrogate_fit_reproduces_geometry(setup) -> None:
     assert (errors["length_rms_m"] < 1e-3).all(), errors
     assert (errors["moment_arm_rms_m"] < 2e-3).all(), errors
     assert polys["soleus_r"].coordinates == ["ankle_angle_r"]
+
+
+def test_moment_arms_match_opensim(setup, geometry, opensim_ref) -> None:
+    """OpenSim's computeMomentArm at four frames for muscles across hip, knee (walker knee + coupled
+    patella) and ankle. OpenSim computes it from the path's generalized-force response with the
+    coupler constraint enforced, so for the knee it is -dl/dq through the coordinate map, like
+    gaitflow's. Measured: paths without wrap objects agree to 1.4e-10 m (recfem_r at the knee, through
+    the patella's coupled beta, included); over wrap cylinders up to 1.5e-4 m (addlong_r: OpenSim
+    differentiates its wrapped path with cached tangent points). Tolerances 1e-8 m and 5e-4 m."""
+    model, paths, _, coords = setup
+    pairs = [["recfem_r", "knee_angle_r"], ["recfem_r", "hip_flexion_r"], ["bflh_r", "knee_angle_r"],
+             ["soleus_r", "ankle_angle_r"], ["glmax2_l", "hip_flexion_l"], ["vasint_l", "knee_angle_l"],
+             ["gasmed_r", "knee_angle_r"], ["addlong_r", "hip_adduction_r"]]
+    frames = [0, 25, 50, 67]
+    states = [{"values": model.coordinate_values(coords.loc[f, model.independent].to_numpy(dtype=float))}
+              for f in frames]
+    ref = opensim_ref("moment_arms", model=str(MODEL), states=states, pairs=pairs)["moment_arms"]
+    for k, f in enumerate(frames):
+        for muscle, coordinate in pairs:
+            ours = geometry.moment_arms.loc[f, f"{muscle}.{coordinate}"]
+            tol = 5e-4 if paths[muscle].wraps else 1e-8
+            assert ours == pytest.approx(ref[k][f"{muscle}.{coordinate}"], abs=tol), (muscle, coordinate, f)
