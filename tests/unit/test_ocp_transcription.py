@@ -85,3 +85,20 @@ def test_infeasible_problem_reports_failure() -> None:
     assert not sol.report.success
     assert sol.report.status != "Solve_Succeeded"
     assert sol.report.max_constraint_violation > 1e-3
+
+
+def test_node_parameter_reference_tracking() -> None:
+    """A reference given per mesh point is tracked: x'' = u, min int 1e4 (x - r)^2 + u^2 with
+    r(t) = sin(2 pi t) / (2 pi)^2; the optimum follows r closely (weighted least squares)."""
+    ocp = OCP(40, "hermite-simpson", final_time=1.0)
+    ref = ocp.node_parameter("ref")
+    ocp.state("x", 1)
+    ocp.state("v", 1)
+    ocp.control("u", 1)
+    ocp.dynamics(lambda x, u, t: {"x": x["v"], "v": u["u"]})
+    ocp.integral(lambda x, u, t: 1e4 * (x["x"] - ref) ** 2 + 1e-4 * u["u"] ** 2)
+    t = np.linspace(0, 1, 41)
+    r = np.sin(2 * np.pi * t) / (2 * np.pi) ** 2
+    sol = ocp.solve({"ref": r[None, :]})
+    assert sol.report.success
+    np.testing.assert_allclose(sol.states["x"][0], r, atol=2e-4)

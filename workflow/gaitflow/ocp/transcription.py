@@ -49,6 +49,7 @@ class _Block:
     upper: np.ndarray
     nominal: np.ndarray
     labels: list[str]
+    interpolate_midpoint: bool = True
 
 
 @dataclass
@@ -111,6 +112,8 @@ class OCP:
         self._controls: list[_Block] = []
         self._params: dict[str, ca.SX] = {}
         self._param_order: list[str] = []
+        self._node_params: dict[str, ca.SX] = {}
+        self._node_param_order: list[str] = []
         self._dynamics: Callable | None = None
         self._path: list[tuple[Callable, np.ndarray, np.ndarray, str]] = []
         self._integrals: list[Callable] = []
@@ -133,14 +136,28 @@ class OCP:
     def state(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None) -> None:  # noqa: ANN001
         self._states.append(self._block(name, size, lower, upper, nominal, labels))
 
-    def control(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None) -> None:  # noqa: ANN001
-        self._controls.append(self._block(name, size, lower, upper, nominal, labels))
+    def control(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None,  # noqa: ANN001
+                interpolate_midpoint: bool = True) -> None:
+        """A control. Hermite-Simpson ties its midpoint value to the mean of its neighbours unless
+        ``interpolate_midpoint`` is False (accelerations of implicit dynamics, as in Moco)."""
+        block = self._block(name, size, lower, upper, nominal, labels)
+        block.interpolate_midpoint = interpolate_midpoint
+        self._controls.append(block)
 
     def parameter(self, name: str, size: int = 1) -> ca.SX:
         """An NLP parameter (set at solve time, e.g. weights or a reference); returns its symbol."""
         sym = ca.SX.sym(name, size)
         self._params[name] = sym
         self._param_order.append(name)
+        return sym
+
+    def node_parameter(self, name: str, size: int = 1) -> ca.SX:
+        """A per-collocation-point NLP parameter (e.g. a tracking reference): inside dynamics, path
+        and integral terms its symbol stands for the value at the current point; at solve time give a
+        (size, n_points) array, or (size, N + 1) on the mesh (midpoints interpolated)."""
+        sym = ca.SX.sym(name, size)
+        self._node_params[name] = sym
+        self._node_param_order.append(name)
         return sym
 
     def dynamics(self, f: Callable[[dict, dict, float], dict]) -> None:
@@ -188,38 +205,49 @@ class OCP:
     def parameter_vector(self) -> ca.SX:
         return ca.vertcat(*[self._params[n] for n in self._param_order]) if self._param_order else ca.SX(0, 1)
 
+    @property
+    def node_parameter_vector(self) -> ca.SX:
+        return (ca.vertcat(*[self._node_params[n] for n in self._node_param_order]) if self._node_param_order
+                else ca.SX(0, 1))
+
     # ---- build -----------------------------------------------------------------------------
 
     def build(self, *, ipopt: Mapping[str, Any] | None = None, expand: bool = True) -> None:
-        """Transcribe once into an IPOPT solver (reused by every :meth:`solve`)."""
+        """Transcribe once into an IPOPT solver (reused by every :meth:`solve`); ``ipopt`` options
+        override the defaults (tol 1e-6, adaptive barrier, MUMPS, quiet)."""
         if self._dynamics is None:
             raise ValueError("no dynamics declared")
         nx, nu, n = self.nx, self.nu, self.n
         x_nom = np.concatenate([b.nominal for b in self._states])
         u_nom = np.concatenate([b.nominal for b in self._controls]) if self._controls else np.zeros(0)
         xs, us, p = ca.SX.sym("x", nx), ca.SX.sym("u", nu), self.parameter_vector
+        r = self.node_parameter_vector
         t = ca.SX.sym("t")
         xd, ud = self._split(self._states, xs), self._split(self._controls, us)
         fdict = self._dynamics(xd, ud, t)
         missing = [b.name for b in self._states if b.name not in fdict]
         if missing:
             raise ValueError(f"dynamics give no derivative for states {missing}")
-        f = ca.Function("f", [xs, us, p, t], [self._cat(self._states, fdict)])
-        lag = ca.Function("l", [xs, us, p, t], [sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))])
-        path_fns = [ca.Function(f"g_{name}", [xs, us, p, t], [_column(g(xd, ud, t))]) for g, _, _, name in self._path]
+        f = ca.Function("f", [xs, us, p, r, t], [self._cat(self._states, fdict)])
+        lag = ca.Function("l", [xs, us, p, r, t], [sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))])
+        path_fns = [ca.Function(f"g_{name}", [xs, us, p, r, t], [_column(g(xd, ud, t))])
+                    for g, _, _, name in self._path]
 
         hs = self.scheme == "hermite-simpson"
         n_pts = 2 * n + 1 if hs else n + 1  # HS: mesh points and midpoints interleaved
         xt = ca.MX.sym("X", nx, n_pts)
         ut = ca.MX.sym("U", nu, n_pts)
         tf = ca.MX.sym("T") if self.free_time else ca.MX(float(self.final_time))
-        pm = ca.MX.sym("p", p.shape[0])
+        pm = ca.MX.sym("p", p.shape[0] + r.shape[0] * n_pts)
+        p_global = pm[: p.shape[0]]
+        R = ca.reshape(pm[p.shape[0]:], r.shape[0], n_pts)  # noqa: N806
         X = ca.DM(x_nom) * xt if nx else xt  # noqa: N806
         U = ca.DM(u_nom) * ut if nu else ut  # noqa: N806
         tau = np.linspace(0.0, 1.0, n_pts)
         times = tf * ca.DM(tau).T
-        F = f.map(n_pts)(X, U, ca.repmat(pm, 1, n_pts), times)  # noqa: N806
-        L = lag.map(n_pts)(X, U, ca.repmat(pm, 1, n_pts), times)  # noqa: N806
+        P = ca.repmat(p_global, 1, n_pts)  # noqa: N806
+        F = f.map(n_pts)(X, U, P, R, times)  # noqa: N806
+        L = lag.map(n_pts)(X, U, P, R, times)  # noqa: N806
         h = tf / n
         g, lbg, ubg = [], [], []
         scale = ca.DM(x_nom)
@@ -229,9 +257,12 @@ class OCP:
             g.append(ca.vec((X[:, km] - mid) / scale))
             g.append(ca.vec((X[:, k1] - X[:, k0] - h / 6 * (F[:, k0] + 4 * F[:, km] + F[:, k1])) / scale))
             size = nx * n * 2
-            if nu:
-                g.append(ca.vec((U[:, km] - (U[:, k0] + U[:, k1]) / 2) / ca.DM(u_nom)))
-                size += nu * n
+            tied = np.concatenate([np.full(b.size, b.interpolate_midpoint) for b in self._controls]) if nu else []
+            rows = np.flatnonzero(tied)
+            if rows.size:
+                sel = rows.tolist()
+                g.append(ca.vec((U[sel, km] - (U[sel, k0] + U[sel, k1]) / 2) / ca.DM(u_nom[rows])))
+                size += rows.size * n
             lbg.append(np.zeros(size))
             ubg.append(np.zeros(size))
             weights = np.zeros(n_pts)
@@ -247,7 +278,7 @@ class OCP:
             weights[[0, -1]] = 0.5
             objective = h * ca.mtimes(L, ca.DM(weights))
         for fn, (_, lo, hi, _) in zip(path_fns, self._path, strict=True):
-            values = fn.map(n_pts)(X, U, ca.repmat(pm, 1, n_pts), times)
+            values = fn.map(n_pts)(X, U, P, R, times)
             g.append(ca.vec(values))
             m = values.shape[0]
             lbg.append(np.tile(np.broadcast_to(lo, (m,)), n_pts))
@@ -256,7 +287,7 @@ class OCP:
         x0s, x1s, tfs = ca.SX.sym("x0", nx), ca.SX.sym("x1", nx), ca.SX.sym("tf")
         end_args = (self._split(self._states, x0s), self._split(self._states, x1s), tfs)
         end_inputs = [x0s, x1s, tfs, p]
-        end_actual = [X[:, 0], X[:, -1], tf, pm]
+        end_actual = [X[:, 0], X[:, -1], tf, p_global]
         if self._endpoint_costs:
             cost = ca.Function("m", end_inputs, [sum((m(*end_args) for m in self._endpoint_costs), ca.SX(0))])
             objective = objective + cost(*end_actual)
@@ -268,8 +299,10 @@ class OCP:
         decision = ca.vertcat(ca.vec(xt), ca.vec(ut), *([tf] if self.free_time else []))
         g_all = ca.vertcat(*g)
         nlp = {"x": decision, "p": pm, "f": objective, "g": g_all}
+        # expand: the mapped MX graph becomes one SX graph (slower to build, much faster to evaluate,
+        # which pays off when a problem is solved many times)
         opts = {"ipopt.tol": 1e-6, "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000}
+                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000, "expand": expand}
         opts.update(dict(ipopt or {}))
         self._solver = ca.nlpsol("solver", "ipopt", nlp, opts)
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
@@ -340,6 +373,14 @@ class OCP:
             parts.append([self.final_time_guess if final_time is None else final_time])
         return np.concatenate(parts)
 
+    def _to_points(self, value: np.ndarray) -> np.ndarray:
+        """(rows, N + 1) mesh values or (rows, n_points) -> (rows, n_points), midpoints interpolated."""
+        if value.shape[1] == self._n_pts:
+            return value
+        src = np.linspace(0, 1, value.shape[1])
+        dst = np.linspace(0, 1, self._n_pts)
+        return np.vstack([np.interp(dst, src, row) for row in value])
+
     def solve(self, parameters: Mapping[str, Any] | None = None, guess: Mapping[str, np.ndarray] | None = None, *,
               warm_start: Solution | None = None, final_time_guess: float | None = None,
               extra_report: Callable[[Solution], dict[str, float]] | None = None) -> Solution:
@@ -350,8 +391,19 @@ class OCP:
         missing = [n for n in self._param_order if n not in parameters]
         if missing:
             raise ValueError(f"no value for NLP parameters {missing}")
-        pvec = np.concatenate([np.broadcast_to(np.asarray(parameters[n], float), (self._params[n].shape[0],))
-                               for n in self._param_order]) if self._param_order else np.zeros(0)
+        missing = [n for n in self._node_param_order if n not in parameters]
+        if missing:
+            raise ValueError(f"no value for node parameters {missing}")
+        parts = [np.broadcast_to(np.asarray(parameters[n], float), (self._params[n].shape[0],))
+                 for n in self._param_order]
+        node_rows = []
+        for n in self._node_param_order:
+            size = self._node_params[n].shape[0]
+            value = np.asarray(parameters[n], dtype=float).reshape(size, -1)
+            node_rows.append(self._to_points(value))
+        if node_rows:
+            parts.append(np.vstack(node_rows).ravel(order="F"))
+        pvec = np.concatenate(parts) if parts else np.zeros(0)
         args = {"p": pvec, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
         if warm_start is not None and "x" in warm_start.raw:
             args.update({"x0": warm_start.raw["x"], "lam_g0": warm_start.raw["lam_g"], "lam_x0": warm_start.raw["lam_x"]})

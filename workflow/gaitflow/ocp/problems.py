@@ -1,0 +1,128 @@
+"""Reference gait problems on the shipped data: ``track_2d`` (torque-driven tracking of the Moco
+2D walking reference, symmetric half gait cycle).
+
+Built once (:func:`build_track_2d`) with the reference as node parameters and the weights as NLP
+parameters, then solved (and re-solved warm) with :meth:`gaitflow.ocp.transcription.OCP.solve`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from gaitflow.model.osim import OsimModel
+from gaitflow.ocp.contact import SmoothSphereContact
+from gaitflow.ocp.gait import GaitModel, contact_forces, mirror_permutation
+from gaitflow.ocp.transcription import OCP, Solution
+
+__all__ = ["TrackingProblem", "build_track_2d", "reference_on_mesh"]
+
+#: 2D model coordinates that do not mirror: the pelvis and the lumbar joint keep their values.
+_TRANSLATING = ("pelvis_tx",)
+
+
+@dataclass
+class TrackingProblem:
+    ocp: OCP
+    gait: GaitModel
+    coordinates: list[str]
+    actuated: list[str]
+    grf: ca.Function
+    feet: list[str]
+
+    def parameters(self, reference: Mapping[str, np.ndarray], weights: Mapping[str, float]) -> dict[str, Any]:
+        """NLP parameter values: references on the mesh (N + 1 points) and weights."""
+        return {"q_ref": reference["q"], "grf_ref": reference["grf"], **weights}
+
+    def guess(self, reference: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        return {"q": reference["q"], "qd": reference["qd"], "qdd": reference["qdd"]}
+
+    def solution_table(self, sol: Solution) -> pd.DataFrame:
+        table = sol.table()
+        grf = np.stack([np.array(self.grf(sol.states["q"][:, k], sol.states["qd"][:, k])) for k in range(sol.time.size)])
+        for j, foot in enumerate(self.feet):
+            for a, axis in enumerate("xyz"):
+                table[f"{foot}.f{axis}"] = grf[:, a, j]
+        return table
+
+
+def reference_on_mesh(coordinates: pd.DataFrame, grf: pd.DataFrame, names: list[str], n_intervals: int,
+                      final_time: float) -> dict[str, np.ndarray]:
+    """Reference q (rad/m) with spline speeds/accelerations, and per-foot GRF (3 x 2) on the mesh."""
+    from scipy.interpolate import make_interp_spline
+
+    t = np.linspace(0.0, final_time, n_intervals + 1)
+    spline = make_interp_spline(coordinates["time"].to_numpy(), coordinates[names].to_numpy(), k=5)
+    out = {"time": t, "q": spline(t).T, "qd": spline.derivative(1)(t).T, "qdd": spline.derivative(2)(t).T}
+    rows = []
+    for side in ("l", "r"):
+        rows.extend(np.interp(t, grf["time"], grf[f"grf_{side}.f{a}"]) for a in "xyz")
+    out["grf"] = np.vstack(rows)  # (6, N + 1): grf_l xyz then grf_r xyz
+    return out
+
+
+def build_track_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], *, n_intervals: int = 25,
+                   scheme: str = "hermite-simpson", final_time: float = 0.47008941, optimal_torque: float = 150.0,
+                   ipopt: Mapping[str, Any] | None = None) -> TrackingProblem:
+    """Torque-driven tracking of the 2D reference: min  w_q int |q - q_ref|^2 (rad, m)
+    + w_grf int |(GRF - GRF_ref)/BW|^2 + w_e int |controls|^2, subject to implicit dynamics with
+    zero pelvis residuals and left/right symmetry between the start and end of the half cycle."""
+    names = list(model.independent)
+    actuated = [c for c in names if not c.startswith("pelvis")]
+    gait = GaitModel(model, contacts, {c: optimal_torque for c in actuated})
+    nq, na = len(names), len(actuated)
+    ocp = OCP(n_intervals, scheme, final_time=final_time)
+    q_ref = ocp.node_parameter("q_ref", nq)
+    grf_ref = ocp.node_parameter("grf_ref", 6)
+    w_q, w_grf, w_e = ocp.parameter("w_q"), ocp.parameter("w_grf"), ocp.parameter("w_effort")
+    lo = np.array([model.coordinates[c].range[0] for c in names])
+    hi = np.array([model.coordinates[c].range[1] for c in names])
+    nominal = np.maximum(np.minimum(np.abs(lo), np.abs(hi)), 0.1)
+    nominal = np.where(np.isfinite(nominal), nominal, 1.0)
+    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
+    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
+    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
+                interpolate_midpoint=False)
+    ocp.control("torque", na, lower=-1, upper=1, labels=[f"{c}.actuator" for c in actuated])
+    ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"]})
+    index = [names.index(c) for c in actuated]
+    weight = gait.weight
+    grf_names = None
+
+    def applied(u: dict) -> Any:
+        tau = [0] * nq
+        for k, i in enumerate(index):
+            tau[i] = optimal_torque * u["torque"][k]
+        return ca.vertcat(*tau)
+
+    def residual(x: dict, u: dict, t: Any) -> Any:
+        res, _ = gait.residual(x["q"], x["qd"], u["qdd"], applied(u))
+        return res / weight
+
+    ocp.path_constraint(residual, 0.0, 0.0, name="dynamics")
+
+    def tracking(x: dict, u: dict, t: Any) -> Any:
+        _, grf = gait.contact_wrenches(x["q"], x["qd"])
+        grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
+        return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
+                + w_e * ca.sumsqr(u["torque"]))
+
+    ocp.integral(tracking)
+    perm, sign = mirror_permutation(names)
+    keep = [i for i, c in enumerate(names) if c not in _TRANSLATING]
+
+    def symmetry(x0: dict, x1: dict, tf: Any) -> Any:
+        q_end = ca.vertcat(*[x1["q"][i] - sign[i] * x0["q"][int(perm[i])] for i in keep])
+        qd_end = x1["qd"] - ca.vertcat(*[sign[i] * x0["qd"][int(perm[i])] for i in range(nq)])
+        start = x0["q"][names.index("pelvis_tx")]
+        return ca.vertcat(q_end, qd_end, start)
+
+    ocp.endpoint_constraint(symmetry, 0.0, 0.0, name="symmetry")
+    ocp.build(ipopt=ipopt)
+    grf_fn, grf_names = contact_forces(gait)
+    return TrackingProblem(ocp, gait, names, actuated, grf_fn, grf_names)
