@@ -313,6 +313,299 @@ def moment_arms(model: str, states: list[dict], pairs: list[list[str]]) -> dict:
     return {"moment_arms": out}
 
 
+def _smooth_contact_record(osim, model, state, force) -> dict:
+    """One SmoothSphereHalfSpaceForce at a realized (Velocity) state: its record values and the
+    sphere / half-space kinematics in ground, straight from OpenSim."""
+    sphere = osim.ContactSphere.safeDownCast(force.getConnectee("sphere"))
+    half = osim.ContactHalfSpace.safeDownCast(force.getConnectee("half_space"))
+    sframe, hframe = sphere.getFrame(), half.getFrame()
+    sbody = osim.PhysicalFrame.safeDownCast(sframe.findBaseFrame())
+    hbody = osim.PhysicalFrame.safeDownCast(hframe.findBaseFrame())
+    hx = hframe.getTransformInGround(state).compose(half.getTransform())
+    labels = force.getRecordLabels()
+    values = force.getRecordValues(state)
+    return {
+        "labels": [labels.get(i) for i in range(labels.getSize())],
+        "values": np.array([values.get(i) for i in range(values.getSize())]),
+        "sphere": sphere.getName(),
+        "half_space": half.getName(),
+        "radius": sphere.getRadius(),
+        "centre": np.array(_vec3(sframe.findStationLocationInGround(state, sphere.get_location()))),
+        "centre_velocity": np.array(_vec3(sframe.findStationVelocityInGround(state, sphere.get_location()))),
+        "sphere_angular_velocity": np.array(_vec3(sframe.getVelocityInGround(state).get(0))),
+        "sphere_body_origin": np.array(_vec3(sbody.getPositionInGround(state))),
+        "half_space_rotation": np.array([[hx.R().get(r, c) for c in range(3)] for r in range(3)]),
+        "half_space_point": np.array(_vec3(hx.p())),
+        "half_space_point_velocity": np.array(_vec3(hframe.findStationVelocityInGround(
+            state, half.getTransform().p()))),
+        "half_space_angular_velocity": np.array(_vec3(hframe.getVelocityInGround(state).get(0))),
+        "half_space_body_origin": np.array(_vec3(hbody.getPositionInGround(state))),
+        "parameters": {"stiffness": force.get_stiffness(), "dissipation": force.get_dissipation(),
+                       "static_friction": force.get_static_friction(),
+                       "dynamic_friction": force.get_dynamic_friction(),
+                       "viscous_friction": force.get_viscous_friction(),
+                       "transition_velocity": force.get_transition_velocity(),
+                       "derivative_smoothing": force.get_constant_contact_force(),
+                       "hertz_smoothing": force.get_hertz_smoothing(),
+                       "hunt_crossley_smoothing": force.get_hunt_crossley_smoothing()},
+    }
+
+
+def _smooth_forces(osim, model) -> list:
+    model.finalizeConnections()
+    return [osim.SmoothSphereHalfSpaceForce.safeDownCast(c) for c in model.getComponentsList()
+            if osim.SmoothSphereHalfSpaceForce.safeDownCast(c)]
+
+
+def _lift(osim, model, state, forces, depth: float, translations: list[str]) -> None:
+    """Shift the ground-frame translation coordinates ``translations`` (x, y, z; '' = none) so
+    that the deepest sphere of ``forces`` penetrates its half space by ``depth`` (two passes)."""
+    cs = model.getCoordinateSet()
+    for _ in range(2):
+        model.realizeVelocity(state)
+        best = None
+        for force in forces:
+            r = _smooth_contact_record(osim, model, state, force)
+            normal = -r["half_space_rotation"][:, 0]
+            gap = float(np.dot(r["centre"] - r["half_space_point"], normal)) - r["radius"]
+            if best is None or gap < best[0]:
+                best = (gap, normal)
+        shift = (-depth - best[0]) * best[1]
+        for k, name in enumerate(translations):
+            if name and abs(shift[k]) > 0.0:
+                c = cs.get(name)
+                c.setValue(state, c.getValue(state) + shift[k], False)
+
+
+def smooth_contact_forces(model: str, seed: int, n: int, vertical: str = "pelvis_ty",
+                          extra_files: list[str] | None = None, max_depth: float = 0.005,
+                          speed_scale: float = 0.5) -> dict:
+    """Every SmoothSphereHalfSpaceForce of ``model`` (plus the ContactGeometrySet / ForceSet XML
+    files ``extra_files``) at ``n`` random states: coordinates uniform in their range clipped to
+    +-0.5 (rad or m), speeds uniform in +-speed_scale, then ``vertical`` (a ground-y translation)
+    shifted so that the deepest sphere penetrates the floor by U(0, max_depth)."""
+    osim = _osim()
+    m = osim.Model(model)
+    for path in extra_files or []:
+        if "ContactGeometrySet" in Path(path).read_text(errors="replace")[:400]:
+            gs = osim.ContactGeometrySet(path)
+            for i in range(gs.getSize()):
+                m.addContactGeometry(gs.get(i).clone())
+        else:
+            fs = osim.ForceSet(path)
+            for i in range(fs.getSize()):
+                m.addForce(fs.get(i).clone())
+    state = m.initSystem()
+    forces = _smooth_forces(osim, m)
+    rng = np.random.default_rng(seed)
+    cs = m.getCoordinateSet()
+    out = []
+    for _ in range(n):
+        for i in range(cs.getSize()):
+            c = cs.get(i)
+            lo, hi = max(c.getRangeMin(), -0.5), min(c.getRangeMax(), 0.5)
+            c.setLocked(state, False)
+            c.setValue(state, float(rng.uniform(lo, hi)) if lo < hi else c.getDefaultValue(), False)
+            c.setSpeedValue(state, float(rng.uniform(-speed_scale, speed_scale)))
+        _lift(osim, m, state, forces, float(rng.uniform(0.0, max_depth)), ["", vertical, ""])
+        m.realizeVelocity(state)
+        out.append({f.getName(): _smooth_contact_record(osim, m, state, f) for f in forces})
+    return {"states": out, "forces": [f.getName() for f in forces]}
+
+
+def smooth_contact_constructed(seed: int, n: int, parameters: dict, radius: float,
+                               sphere_location: list[float], half_space_location: list[float],
+                               half_space_orientation: list[float], max_depth: float = 0.005,
+                               speed_scale: float = 1.0) -> dict:
+    """A model built here through the API: a sphere (on an offset frame of free body A) against a
+    half space on free body B (both bodies moving and rotating), one SmoothSphereHalfSpaceForce
+    with the given (non-default) parameters; ``n`` random states (coordinates U(-1, 1), speeds
+    U(-speed_scale, speed_scale)) with the sphere pressed U(0, max_depth) into the half space."""
+    osim = _osim()
+    m = osim.Model()
+    a = osim.Body("A", 2.0, osim.Vec3(0), osim.Inertia(0.1, 0.1, 0.1))
+    b = osim.Body("B", 3.0, osim.Vec3(0), osim.Inertia(0.2, 0.2, 0.2))
+    m.addBody(a)
+    m.addBody(b)
+    m.addJoint(osim.FreeJoint("ja", m.getGround(), a))
+    m.addJoint(osim.FreeJoint("jb", m.getGround(), b))
+    off = osim.PhysicalOffsetFrame()
+    off.setName("a_offset")
+    off.setParentFrame(a)
+    off.set_translation(osim.Vec3(0.05, -0.02, 0.01))
+    off.set_orientation(osim.Vec3(0.3, -0.2, 0.5))
+    a.addComponent(off)
+    sphere = osim.ContactSphere(radius, osim.Vec3(*sphere_location), off, "ball")
+    half = osim.ContactHalfSpace(osim.Vec3(*half_space_location), osim.Vec3(*half_space_orientation), b, "plane")
+    m.addContactGeometry(sphere)
+    m.addContactGeometry(half)
+    f = osim.SmoothSphereHalfSpaceForce("contact", sphere, half)
+    f.set_stiffness(parameters["stiffness"])
+    f.set_dissipation(parameters["dissipation"])
+    f.set_static_friction(parameters["static_friction"])
+    f.set_dynamic_friction(parameters["dynamic_friction"])
+    f.set_viscous_friction(parameters["viscous_friction"])
+    f.set_transition_velocity(parameters["transition_velocity"])
+    f.set_constant_contact_force(parameters["derivative_smoothing"])
+    f.set_hertz_smoothing(parameters["hertz_smoothing"])
+    f.set_hunt_crossley_smoothing(parameters["hunt_crossley_smoothing"])
+    m.addForce(f)
+    state = m.initSystem()
+    f = _smooth_forces(osim, m)[0]
+    rng = np.random.default_rng(seed)
+    cs = m.getCoordinateSet()
+    names = [cs.get(i).getName() for i in range(cs.getSize())]
+    out = []
+    for _ in range(n):
+        for i, name in enumerate(names):
+            c = cs.get(i)
+            c.setValue(state, float(rng.uniform(-1.0, 1.0)), False)
+            c.setSpeedValue(state, float(rng.uniform(-speed_scale, speed_scale)))
+        _lift(osim, m, state, [f], float(rng.uniform(0.0, max_depth)), ["ja_coord_3", "ja_coord_4", "ja_coord_5"])
+        m.realizeVelocity(state)
+        out.append({"contact": _smooth_contact_record(osim, m, state, f)})
+    return {"states": out, "forces": ["contact"], "coordinates": names}
+
+
+def _degroote_model(osim, path: str, compliant: bool | None, properties: dict):
+    """The model at ``path`` with every DeGrooteFregly2016Muscle (ForceSet or <components>)
+    given ``properties`` (set_<name>(value); value a scalar or {muscle: value}) and, unless
+    ``compliant`` is None, ignore_tendon_compliance = not compliant. Returns model, state, muscles."""
+    m = osim.Model(path)
+    m.finalizeConnections()
+    paths = [c.getAbsolutePathString() for c in m.getComponentsList()
+             if osim.DeGrooteFregly2016Muscle.safeDownCast(c) is not None]
+    for p in paths:
+        mus = osim.DeGrooteFregly2016Muscle.safeDownCast(m.updComponent(p))
+        if compliant is not None:
+            mus.set_ignore_tendon_compliance(not compliant)
+        for key, value in properties.items():
+            value = value.get(mus.getName()) if isinstance(value, dict) else value
+            if value is not None:
+                getattr(mus, "set_" + key)(value)
+    state = m.initSystem()
+    return m, state, [osim.DeGrooteFregly2016Muscle.safeDownCast(m.getComponent(p)) for p in paths]
+
+
+def degroote_curves(lm_norm: list[float], vm_norm: list[float], fv: list[float], lt_norm: list[float],
+                    ft: list[float], width_scale: float = 1.0, passive_strain: float = 0.6,
+                    tendon_strain: float = 0.049) -> dict:
+    """DeGrooteFregly2016Muscle curve functions (calc*) of a muscle with the given properties."""
+    osim = _osim()
+    mus = osim.DeGrooteFregly2016Muscle()
+    mus.set_active_force_width_scale(width_scale)
+    mus.set_passive_fiber_strain_at_one_norm_force(passive_strain)
+    mus.set_tendon_strain_at_one_norm_force(tendon_strain)
+    mus.finalizeFromProperties()
+    cls = osim.DeGrooteFregly2016Muscle
+    return {
+        "active_force_length": np.array([mus.calcActiveForceLengthMultiplier(x) for x in lm_norm]),
+        "passive_force_length": np.array([mus.calcPassiveForceMultiplier(x) for x in lm_norm]),
+        "force_velocity": np.array([cls.calcForceVelocityMultiplier(x) for x in vm_norm]),
+        "force_velocity_inverse": np.array([mus.calcForceVelocityInverseCurve(x) for x in fv]),
+        "tendon_force_length": np.array([mus.calcTendonForceMultiplier(x) for x in lt_norm]),
+        "tendon_force_length_derivative": np.array([mus.calcTendonForceMultiplierDerivative(x) for x in lt_norm]),
+        "tendon_force_length_inverse": np.array([mus.calcTendonForceLengthInverseCurve(x) for x in ft]),
+        "min_normalized_fiber_length": cls.getMinNormalizedFiberLength(),
+        "max_normalized_tendon_force": cls.getMaxNormalizedTendonForce(),
+    }
+
+
+def _set_activations(model, state, muscles, activations: dict) -> None:
+    for mus in muscles:
+        mus.setActivation(state, float(activations[mus.getName()]))
+
+
+def degroote_rigid(model: str, states: list[dict], activations: list[dict], properties: dict | None = None) -> dict:
+    """Rigid-tendon DeGrooteFregly2016Muscle outputs at each state ({'values', 'speeds'}:
+    coordinate -> value) with the given activations ({muscle: a} per state). Each output is
+    {muscle: array over states}."""
+    osim = _osim()
+    m, state, muscles = _degroote_model(osim, model, False, properties or {})
+    keys = ["length", "lengthening_speed", "actuation", "tendon_force", "fiber_length", "pennation",
+            "fiber_velocity", "active", "passive", "normalized_fiber_length", "normalized_fiber_velocity"]
+    out = {k: {mus.getName(): [] for mus in muscles} for k in keys}
+    for s, acts in zip(states, activations):
+        _set(m, state, s["values"], s["speeds"])
+        _set_activations(m, state, muscles, acts)
+        m.realizeDynamics(state)
+        for mus in muscles:
+            n = mus.getName()
+            for k, v in (("length", mus.getLength(state)), ("lengthening_speed", mus.getLengtheningSpeed(state)),
+                         ("actuation", mus.getActuation(state)), ("tendon_force", mus.getTendonForce(state)),
+                         ("fiber_length", mus.getFiberLength(state)), ("pennation", mus.getPennationAngle(state)),
+                         ("fiber_velocity", mus.getFiberVelocity(state)),
+                         ("active", mus.getActiveFiberForce(state)), ("passive", mus.getPassiveFiberForce(state)),
+                         ("normalized_fiber_length", mus.getNormalizedFiberLength(state)),
+                         ("normalized_fiber_velocity", mus.getNormalizedFiberVelocity(state))):
+                out[k][n].append(v)
+    return {k: {n: np.array(v) for n, v in d.items()} for k, d in out.items()}
+
+
+def degroote_compliant(model: str, states: list[dict], activations: list[dict], probes: list[dict],
+                       properties: dict | None = None) -> dict:
+    """Compliant-tendon (explicit mode) DeGrooteFregly2016Muscles at each state: the
+    musculotendon length/speed, computeInitialFiberEquilibrium's normalised tendon force and,
+    for each probe ({'ft': {muscle: f~_T}, 'dft': {muscle: df~_T/dt}}, one per state),
+    calcEquilibriumResidual(l_MT, v_MT, a, f~_T, df~_T/dt) and, with the f~_T state set to the
+    probe's, the explicit state derivative and the fibre outputs. Each output is
+    {muscle: array over states}."""
+    osim = _osim()
+    m, state, muscles = _degroote_model(osim, model, True, properties or {})
+    keys = ["length", "lengthening_speed", "equilibrium_ft", "equilibrium_tendon_force", "residual",
+            "explicit_dft", "fiber_length", "fiber_velocity", "pennation", "tendon_force", "active", "passive",
+            "tendon_length"]
+    out = {k: {mus.getName(): [] for mus in muscles} for k in keys}
+    for s, acts, probe in zip(states, activations, probes):
+        _set(m, state, s["values"], s["speeds"])
+        _set_activations(m, state, muscles, acts)
+        m.realizeVelocity(state)
+        for mus in muscles:
+            n = mus.getName()
+            lmt, vmt = mus.getLength(state), mus.getLengtheningSpeed(state)
+            out["length"][n].append(lmt)
+            out["lengthening_speed"][n].append(vmt)
+            mus.computeInitialFiberEquilibrium(state)
+            out["equilibrium_ft"][n].append(mus.getNormalizedTendonForce(state))
+            m.realizeDynamics(state)
+            out["equilibrium_tendon_force"][n].append(mus.getTendonForce(state))
+            out["residual"][n].append(mus.calcEquilibriumResidual(lmt, vmt, float(acts[n]), float(probe["ft"][n]),
+                                                                  float(probe["dft"][n])))
+        for mus in muscles:
+            mus.setNormalizedTendonForce(state, float(probe["ft"][mus.getName()]))
+        m.realizeAcceleration(state)
+        for mus in muscles:
+            n = mus.getName()
+            for k, v in (("explicit_dft", mus.getStateVariableDerivativeValue(state, "normalized_tendon_force")),
+                         ("fiber_length", mus.getFiberLength(state)), ("fiber_velocity", mus.getFiberVelocity(state)),
+                         ("pennation", mus.getPennationAngle(state)), ("tendon_force", mus.getTendonForce(state)),
+                         ("active", mus.getActiveFiberForce(state)), ("passive", mus.getPassiveFiberForce(state)),
+                         ("tendon_length", mus.getTendonLength(state))):
+                out[k][n].append(v)
+    return {k: {n: np.array(v) for n, v in d.items()} for k, d in out.items()}
+
+
+def degroote_activation(model: str, smoothing: float, cases: list[dict]) -> dict:
+    """d(activation)/dt of every DeGrooteFregly2016Muscle (activation_dynamics_smoothing set on
+    all of them: OpenSim 4.6 keeps the first evaluated muscle's time constants and smoothing in
+    static variables) for each case ({'activation': {muscle: a}, 'excitation': {muscle: e}})."""
+    osim = _osim()
+    m, state, muscles = _degroote_model(osim, model, None, {"activation_dynamics_smoothing": float(smoothing)})
+    out = {mus.getName(): [] for mus in muscles}
+    for case in cases:
+        _set_activations(m, state, muscles, case["activation"])
+        controls = m.updControls(state)
+        for mus in muscles:
+            mus.setControls(osim.Vector(1, float(case["excitation"][mus.getName()])), controls)
+        m.setControls(state, controls)
+        m.realizeAcceleration(state)
+        for mus in muscles:
+            out[mus.getName()].append(mus.getStateVariableDerivativeValue(state, "activation"))
+    return {"derivative": {n: np.array(v) for n, v in out.items()},
+            "time_constants": {mus.getName(): (mus.get_activation_time_constant(), mus.get_deactivation_time_constant())
+                               for mus in muscles}}
+
+
 def main(argv: list[str]) -> int:
     name, args_path, out_path = argv
     kwargs = json.loads(Path(args_path).read_text())
