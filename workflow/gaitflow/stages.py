@@ -11,4 +11,5 @@ STAGE_VERSIONS: dict[str, int] = {
     "inverse_kinematics": 1,
     "inverse_dynamics": 1,
     "muscle_geometry": 1,
+    "collocation": 1,
 }

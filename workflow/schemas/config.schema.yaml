@@ -134,6 +134,28 @@ properties:
       samples: {type: integer, minimum: 0, default: 300, description: "random coordinate samples for the fit"}
       margin: {type: number, minimum: 0, default: 0.1, description: "widening of the motion's coordinate box (rad/m)"}
       seed: {type: integer, default: 0}
+  collocation:
+    type: object
+    additionalProperties: false
+    default: {}
+    description: the engine's reference problems (rules track_2d, ...)
+    properties:
+      track_2d:
+        type: object
+        additionalProperties: false
+        default: {}
+        properties:
+          n_intervals: {type: integer, minimum: 2, default: 25}
+          scheme: {enum: [trapezoidal, hermite-simpson], default: hermite-simpson}
+          optimal_torque: {type: number, exclusiveMinimum: 0, default: 150.0, description: "N m per unit control"}
+          weights:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              w_q: {type: number, minimum: 0, default: 10.0}
+              w_grf: {type: number, minimum: 0, default: 1.0}
+              w_effort: {type: number, minimum: 0, default: 0.1}
   studies:
     type: object
     additionalProperties: false
