@@ -305,6 +305,9 @@ class OCP:
                 "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000, "expand": expand}
         opts.update(dict(ipopt or {}))
         self._solver = ca.nlpsol("solver", "ipopt", nlp, opts)
+        # warm re-solves (IOC, sweeps): a second solver on the same NLP that starts from the given
+        # primal-dual point with a small barrier parameter, built on first use
+        self._nlp, self._opts, self._warm_solver = nlp, opts, None
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._n_pts = n_pts
         self._x_nom, self._u_nom = x_nom, u_nom
@@ -405,14 +408,22 @@ class OCP:
             parts.append(np.vstack(node_rows).ravel(order="F"))
         pvec = np.concatenate(parts) if parts else np.zeros(0)
         args = {"p": pvec, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
+        solver = self._solver
         if warm_start is not None and "x" in warm_start.raw:
             args.update({"x0": warm_start.raw["x"], "lam_g0": warm_start.raw["lam_g"], "lam_x0": warm_start.raw["lam_x"]})
+            if self._warm_solver is None:
+                opts = dict(self._opts)
+                opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
+                             "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
+                             "ipopt.warm_start_slack_bound_push": 1e-8})
+                self._warm_solver = ca.nlpsol("solver_warm", "ipopt", self._nlp, opts)
+            solver = self._warm_solver
         else:
             args["x0"] = self.initial_guess(guess, final_time_guess)
         start = time.perf_counter()
-        out = self._solver(**args)
+        out = solver(**args)
         wall = time.perf_counter() - start
-        stats = self._solver.stats()
+        stats = solver.stats()
         x = np.array(out["x"]).ravel()
         gval = np.array(self._g_fn(x, pvec)).ravel()
         viol = float(np.max(np.concatenate([[0.0], self._lbg - gval, gval - self._ubg]))) if gval.size else 0.0
