@@ -126,3 +126,136 @@ def build_track_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     ocp.build(ipopt=ipopt)
     grf_fn, grf_names = contact_forces(gait)
     return TrackingProblem(ocp, gait, names, actuated, grf_fn, grf_names)
+
+
+@dataclass
+class GaitProblem2D:
+    """A muscle-driven (or torque-driven) 2D gait problem, tracking or predictive."""
+
+    ocp: OCP
+    gait: GaitModel
+    coordinates: list[str]
+    muscles: list[str]
+    torques: list[str]
+    grf: ca.Function
+    feet: list[str]
+    mode: str
+
+    def solution_table(self, sol: Solution) -> pd.DataFrame:
+        return TrackingProblem.solution_table(self, sol)  # type: ignore[arg-type]
+
+
+def fit_muscle_surrogates(model: OsimModel, paths, wraps, lower: np.ndarray, upper: np.ndarray,  # noqa: ANN001
+                          *, samples: int = 400, order: int = 4, seed: int = 0):  # noqa: ANN201
+    """Length polynomials of every muscle over the box [lower, upper] of the coordinates."""
+    from gaitflow.muscles.geometry import fit_surrogates
+
+    rng = np.random.default_rng(seed)
+    q = lower + (upper - lower) * rng.random((samples, len(lower)))
+    frame = pd.DataFrame(q, columns=model.independent)
+    frame.insert(0, "time", np.arange(samples, dtype=float))
+    return fit_surrogates(model, paths, wraps, frame, order=order, samples=0, margin=0.0)
+
+
+def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], muscles, surrogates,  # noqa: ANN001
+                  *, mode: str = "track", n_intervals: int = 25, scheme: str = "hermite-simpson",
+                  final_time: float = 0.47008941, lumbar_optimal_torque: float = 150.0,
+                  reserve_optimal_torque: float = 10.0, bounds: Mapping[str, tuple[float, float]] | None = None,
+                  ipopt: Mapping[str, Any] | None = None) -> GaitProblem2D:
+    """Muscle-driven 2D half gait cycle with symmetry (positions, speeds and activations mirrored
+    between start and end except pelvis_tx), implicit skeletal dynamics with zero pelvis residuals,
+    DeGroote-Fregly muscles (rigid tendon) on polynomial length surrogates, a lumbar torque
+    actuator and small reserve torques on the leg coordinates.
+
+    mode "track": min w_q int |q - q_ref|^2 + w_grf int |(GRF - GRF_ref)/BW|^2
+                      + w_e int mean(e^2) + w_r int |reserve controls|^2;
+    mode "predict": min (1/d) int (10 mean(e^3) + 1e-2 |torque controls|^2) with the average
+                      speed parameter ``speed`` (d = pelvis_tx(T) - pelvis_tx(0) = speed T).
+    """
+    from gaitflow.muscles.degroote import rigid_tendon_force
+
+    if mode not in ("track", "predict"):
+        raise ValueError(f"mode must be 'track' or 'predict', got {mode!r}")
+    names = list(model.independent)
+    leg = [c for c in names if not c.startswith("pelvis") and c != "lumbar"]
+    torques = ["lumbar", *leg] if "lumbar" in names else leg
+    optimal = np.array([lumbar_optimal_torque if c == "lumbar" else reserve_optimal_torque for c in torques])
+    gait = GaitModel(model, contacts, dict(zip(torques, optimal, strict=True)))
+    nq, nm, nt = len(names), len(muscles.names), len(torques)
+    ocp = OCP(n_intervals, scheme, final_time=final_time)
+    lo = np.array([model.coordinates[c].range[0] for c in names])
+    hi = np.array([model.coordinates[c].range[1] for c in names])
+    for c, (a, b) in (bounds or {}).items():
+        lo[names.index(c)], hi[names.index(c)] = a, b
+    nominal = np.where(np.isfinite(hi - lo), np.maximum((hi - lo) / 2, 0.1), 1.0)
+    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
+    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
+    ocp.state("a", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.activation" for m in muscles.names])
+    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
+                interpolate_midpoint=False)
+    ocp.control("e", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.excitation" for m in muscles.names])
+    ocp.control("torque", nt, lower=-1.0, upper=1.0, labels=[f"{c}.actuator" for c in torques])
+    ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"], "a": muscles.activation_dynamics(u["e"], x["a"])})
+    polys = [surrogates[m] for m in muscles.names]
+    coord_index = {c: i for i, c in enumerate(names)}
+    weight = gait.weight
+
+    def muscle_torques(x: dict) -> Any:
+        q, qd = x["q"], x["qd"]
+        lengths, speeds, arms = [], [], []
+        for poly in polys:
+            qi = ca.vertcat(*[q[coord_index[c]] for c in poly.coordinates])
+            qdi = ca.vertcat(*[qd[coord_index[c]] for c in poly.coordinates])
+            lmt = poly(qi)
+            grad = ca.gradient(lmt, qi)
+            lengths.append(lmt)
+            speeds.append(ca.dot(grad, qdi))
+            arms.append((poly.coordinates, -grad))
+        force = rigid_tendon_force(x["a"], ca.vertcat(*lengths), ca.vertcat(*speeds), muscles)["tendon_force"]
+        tau = [0] * nq
+        for k, (coords, arm) in enumerate(arms):
+            for j, c in enumerate(coords):
+                tau[coord_index[c]] = tau[coord_index[c]] + arm[j] * force[k]
+        return ca.vertcat(*tau)
+
+    def applied(x: dict, u: dict) -> Any:
+        tau = muscle_torques(x)
+        extra = [0] * nq
+        for k, c in enumerate(torques):
+            extra[coord_index[c]] = optimal[k] * u["torque"][k]
+        return tau + ca.vertcat(*extra)
+
+    ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(x, u))[0] / weight, 0.0, 0.0,
+                        name="dynamics")
+    if mode == "track":
+        q_ref = ocp.node_parameter("q_ref", nq)
+        grf_ref = ocp.node_parameter("grf_ref", 6)
+        w_q, w_grf, w_e, w_r = (ocp.parameter(n) for n in ("w_q", "w_grf", "w_effort", "w_reserve"))
+
+        def cost(x: dict, u: dict, t: Any) -> Any:
+            _, grf = gait.contact_wrenches(x["q"], x["qd"])
+            grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
+            return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
+                    + w_e * ca.sumsqr(u["e"]) / nm + w_r * ca.sumsqr(u["torque"]))
+
+        ocp.integral(cost)
+    else:
+        speed = ocp.parameter("speed")
+        ocp.integral(lambda x, u, t: (10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])) / (speed * final_time))
+    perm, sign = mirror_permutation(names)
+    mperm, _ = mirror_permutation(list(muscles.names))
+    keep = [i for i, c in enumerate(names) if c not in _TRANSLATING]
+    tx = names.index("pelvis_tx")
+
+    def symmetry(x0: dict, x1: dict, tf: Any) -> Any:
+        q_end = ca.vertcat(*[x1["q"][i] - sign[i] * x0["q"][int(perm[i])] for i in keep])
+        qd_end = x1["qd"] - ca.vertcat(*[sign[i] * x0["qd"][int(perm[i])] for i in range(nq)])
+        a_end = x1["a"] - ca.vertcat(*[x0["a"][int(mperm[i])] for i in range(nm)])
+        return ca.vertcat(q_end, qd_end, a_end, x0["q"][tx])
+
+    ocp.endpoint_constraint(symmetry, 0.0, 0.0, name="symmetry")
+    if mode == "predict":
+        ocp.endpoint_constraint(lambda x0, x1, tf: (x1["q"][tx] - x0["q"][tx]) / tf - speed, 0.0, 0.0, name="speed")
+    ocp.build(ipopt=ipopt)
+    grf_fn, feet = contact_forces(gait)
+    return GaitProblem2D(ocp, gait, names, list(muscles.names), torques, grf_fn, feet, mode)
