@@ -1,0 +1,121 @@
+"""The 2D muscle-driven chain: torque-driven tracking -> muscle-driven tracking (warm) -> predictive
+half gait cycle at 15 nodes (the adaptive-IOC size), fixed speed and time, cubed excitations.
+
+Measured (this machine, Hermite-Simpson, 14 intervals): muscle-driven tracking 92-100 iterations,
+~5 s, coordinates < 0.5 deg RMS, reserves < 1 N m on the legs; prediction from it ~290
+iterations, ~20 s cold; mean vertical GRF 1.05 BW with a single- and double-support pattern.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from gaitflow.io import ground_reactions, read_external_loads, read_storage
+from gaitflow.model.osim import read_osim
+from gaitflow.muscles.degroote import MuscleSet
+from gaitflow.muscles.paths import read_muscle_paths
+from gaitflow.muscles.wrapping import read_wrap_objects
+from gaitflow.ocp.contact import read_smooth_contacts
+from gaitflow.ocp.gait import mirror_permutation
+from gaitflow.ocp.problems import build_gait_2d, build_track_2d, fit_muscle_surrogates, reference_on_mesh
+
+DATA = Path(__file__).resolve().parents[2] / "data/opensim_moco_2d_walking"
+MODEL = DATA / "2D_gait.osim"
+N = 14  # 15 mesh nodes
+BOUNDS = {  # the adaptive-IOC study's bounds (deg -> rad; m)
+    "hip_flexion_l": np.radians((-15, 60)), "hip_flexion_r": np.radians((-15, 60)),
+    "knee_angle_l": np.radians((-70, 5)), "knee_angle_r": np.radians((-70, 5)),
+    "ankle_angle_l": np.radians((-15, 25)), "ankle_angle_r": np.radians((-15, 25)),
+    "pelvis_tx": (0.0, 1.0), "pelvis_ty": (0.75, 1.25), "pelvis_tilt": np.radians((-20, 20)),
+}
+
+
+@pytest.fixture(scope="module")
+def chain():
+    model = read_osim(MODEL)
+    contacts = read_smooth_contacts(MODEL)
+    coords = read_storage(DATA / "referenceCoordinates.sto").data
+    grf = ground_reactions(read_external_loads(DATA / "referenceGRF.xml"), read_storage(DATA / "referenceGRF.sto"))
+    final_time = float(coords["time"].iloc[-1])
+    lo = np.array([BOUNDS.get(c, model.coordinates[c].range)[0] for c in model.independent])
+    hi = np.array([BOUNDS.get(c, model.coordinates[c].range)[1] for c in model.independent])
+    polys, fit = fit_muscle_surrogates(model, read_muscle_paths(MODEL), read_wrap_objects(MODEL), lo, hi,
+                                       samples=300, order=4)
+    muscles = MuscleSet.from_osim(MODEL, activation_dynamics_smoothing=10.0)
+    torque = build_track_2d(model, contacts, n_intervals=N, final_time=final_time)
+    ref = reference_on_mesh(coords, grf, torque.coordinates, N, final_time)
+    tsol = torque.ocp.solve(torque.parameters(ref, {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}), torque.guess(ref))
+    track = build_gait_2d(model, contacts, muscles, polys, mode="track", n_intervals=N, final_time=final_time,
+                          bounds=BOUNDS)
+    params = {"q_ref": ref["q"], "grf_ref": ref["grf"], "w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1, "w_reserve": 0.1}
+    msol = track.ocp.solve(params, {"q": tsol.states["q"], "qd": tsol.states["qd"], "qdd": tsol.controls["qdd"],
+                                    "a": np.full(18, 0.2), "e": np.full(18, 0.2)})
+    speed = float((ref["q"][0 + track.coordinates.index("pelvis_tx"), -1]
+                   - ref["q"][track.coordinates.index("pelvis_tx"), 0]) / final_time)
+    predict = build_gait_2d(model, contacts, muscles, polys, mode="predict", n_intervals=N, final_time=final_time,
+                            bounds=BOUNDS)
+    psol = predict.ocp.solve({"speed": speed}, {**msol.states, **msol.controls})
+    return model, fit, ref, msol, predict, psol, speed
+
+
+def test_surrogates_fit_the_paths(chain) -> None:
+    _, fit, *_ = chain
+    assert fit["length_rms_m"].max() < 1e-3 and fit["moment_arm_rms_m"].max() < 2e-3
+
+
+def test_muscle_driven_tracking(chain) -> None:
+    model, _, ref, msol, *_ = chain
+    assert msol.report.success, msol.report
+    rms = np.degrees(np.sqrt(np.mean((msol.states["q"] - ref["q"]) ** 2, axis=1)))
+    assert rms.max() < 2.0
+    leg_reserves = np.abs(msol.controls["torque"][1:]) * 10.0  # N m (reserve optimal torque 10)
+    assert leg_reserves.max() < 5.0
+
+
+def test_prediction_is_a_walking_gait(chain) -> None:
+    model, _, _, _, predict, psol, speed = chain
+    assert psol.report.success, psol.report
+    table = predict.solution_table(psol)
+    right, left = table["grf_r.fy"].to_numpy(), table["grf_l.fy"].to_numpy()
+    total = right + left
+    weight = model.total_mass * 9.80665
+    assert np.mean((total[1:] + total[:-1]) / 2) == pytest.approx(weight, rel=0.1)
+    loaded_r, loaded_l = right > 20.0, left > 20.0
+    assert (loaded_r & loaded_l).any(), "no double support"
+    assert (loaded_r ^ loaded_l).any(), "no single support"
+    # average speed and symmetry hold
+    tx = predict.coordinates.index("pelvis_tx")
+    q = psol.states["q"]
+    assert (q[tx, -1] - q[tx, 0]) / psol.final_time == pytest.approx(speed, rel=1e-6)
+    perm, sign = mirror_permutation(predict.coordinates)
+    for i, c in enumerate(predict.coordinates):
+        if c != "pelvis_tx":
+            assert q[i, -1] == pytest.approx(sign[i] * q[perm[i], 0], abs=1e-6), c
+
+
+def test_no_foot_sliding_under_load(chain) -> None:
+    """Horizontal speed of every settled, loaded contact sphere (foot force > 100 N, sphere within
+    5 mm of the floor and moving vertically slower than 0.1 m/s) below 0.1 m/s. At the heel strike
+    node itself the heel still descends at 0.75 m/s and moves forward at 0.17 m/s (measured)."""
+    model, _, _, _, predict, psol, _ = chain
+    pm = model.pin_model
+    data = pm.createData()
+    spheres = {c.sphere: model.contact_spheres[c.sphere] for c in predict.gait.contacts.values()}
+    table = predict.solution_table(psol)
+    for k in range(psol.time.size):
+        q, qd = psol.states["q"][:, k], psol.states["qd"][:, k]
+        qp, vp, _ = model.q_pin_motion(q, qd, np.zeros_like(q))
+        pin.forwardKinematics(pm, data, qp, vp)
+        pin.updateFramePlacements(pm, data)
+        for name, sphere in spheres.items():
+            side = "r" if sphere.body.endswith("_r") else "l"
+            if table[f"grf_{side}.fy"].iloc[k] < 100.0:
+                continue
+            v = pin.getFrameVelocity(pm, data, pm.getFrameId(name), pin.LOCAL_WORLD_ALIGNED).linear
+            height = data.oMf[pm.getFrameId(name)].translation[1] - sphere.radius
+            if height < 0.005 and abs(v[1]) < 0.1:  # this sphere stands on the ground
+                assert abs(v[0]) < 0.1, (name, k, v)
