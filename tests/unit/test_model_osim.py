@@ -28,17 +28,10 @@ import pinocchio as pin
 import pytest
 
 from gaitflow.errors import ModelError
+from tests.models import SHIPPED_MODELS
 from gaitflow.model.osim import load_model, read_osim
 
-DATA = Path(__file__).resolve().parents[2] / "data"
-MODELS = {
-    "2d": DATA / "opensim_moco_2d_walking/2D_gait.osim",
-    "gait1018": DATA / "opensim_gait10dof18musc/moco/walk_gait1018_subject01.osim",
-    "rajagopal": DATA / "opensim_rajagopal_walk/subject_walk_scaled.osim",
-    "armless18": DATA / "opensim_moco_18musc_walk/subject_walk_armless_18musc.osim",
-    "gait2392": DATA / "ceinms_rt_subject06_walk45/gait2392.osim",
-    "falisse": DATA / "falisse2019_3dpredictsim/subject1_v2.osim",
-}
+MODELS = SHIPPED_MODELS
 
 
 @pytest.fixture(scope="module", params=sorted(MODELS))
