@@ -244,3 +244,15 @@ def test_marker_on_missing_body_names_marker(tmp_path: Path) -> None:
     path.write_text(text[:start] + block + text[end:])
     with pytest.raises(ModelError, match="marker 'R.ASIS' is on body '/bodyset/nobody'"):
         read_osim(path)
+
+
+def test_contact_geometry_from_a_separate_file() -> None:
+    """The Rajagopal example keeps its 12 foot spheres and the floor in a ContactGeometrySet file."""
+    extra = MODELS["rajagopal"].parent / "subject_walk_scaled_ContactGeometrySet.xml"
+    model = read_osim(MODELS["rajagopal"], extra_files=[extra])
+    assert len(model.contact_spheres) == 12 and set(model.contact_half_spaces) == {"floor"}
+    assert model.contact_spheres["heel_r"].body == "calcn_r"
+    assert model.contact_spheres["heel_r"].location == pytest.approx([0.0146421, 0.0, -0.0122799])
+    pm = model.pin_model
+    assert pm.existFrame("heel_r")
+    assert not read_osim(MODELS["rajagopal"]).contact_spheres

@@ -477,9 +477,13 @@ _ROTATIONAL_JOINTS = {
 
 
 class _Parser:
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path, extra_files: Sequence[str | Path] = ()) -> None:
         self.path = path
         self.root = parse_xml(path, "Model", "an OpenSim model file")
+        self.extra_roots = [ET.parse(Path(f)).getroot() if Path(f).is_file() else None for f in extra_files]
+        missing = [str(f) for f, r in zip(extra_files, self.extra_roots, strict=True) if r is None]
+        if missing:
+            raise DataError(f"extra model files do not exist: {missing}", path=path)
         self.version = int(self._document_version())
         self.bodies: dict[str, Body] = {}
         self.frames: dict[str, tuple[str, pin.SE3]] = {}  # frame path/name -> (body, X_body_frame)
@@ -739,9 +743,14 @@ class _Parser:
             markers[name] = Marker(name, body, location.tolist(), _bool(element.find("fixed")))
         return markers
 
+    def _iter_all(self, tag: str):  # noqa: ANN202
+        """Elements ``tag`` of the model and of the extra files (e.g. a ContactGeometrySet file)."""
+        for root in (self.root, *self.extra_roots):
+            yield from root.iter(tag)
+
     def parse_contacts(self) -> tuple[dict[str, ContactSphere], dict[str, ContactHalfSpace]]:
         spheres, planes = {}, {}
-        for element in self.root.iter("ContactSphere"):
+        for element in self._iter_all("ContactSphere"):
             name = element.get("name", "")
             ref = _text(element.find("socket_frame")) or _text(element.find("body_name")) or ""
             body, x = self.resolve_frame(ref, f"ContactSphere {name!r}")
@@ -749,7 +758,7 @@ class _Parser:
             radius = _floats(element.find("radius"), 1, what=f"{name}.radius")[0]
             location = (x * pin.SE3(np.eye(3), np.array(loc))).translation
             spheres[name] = ContactSphere(name, body, location.tolist(), radius)
-        for element in self.root.iter("ContactHalfSpace"):
+        for element in self._iter_all("ContactHalfSpace"):
             name = element.get("name", "")
             ref = _text(element.find("socket_frame")) or _text(element.find("body_name")) or ""
             body, x = self.resolve_frame(ref, f"ContactHalfSpace {name!r}")
@@ -802,6 +811,9 @@ class _Parser:
         return model
 
 
-def read_osim(path: str | Path) -> OsimModel:
-    """Read an OpenSim model (format 30000 or 4.x) into an :class:`OsimModel`."""
-    return _Parser(Path(path)).parse()
+def read_osim(path: str | Path, extra_files: Sequence[str | Path] = ()) -> OsimModel:
+    """Read an OpenSim model (format 30000 or 4.x) into an :class:`OsimModel`.
+
+    ``extra_files``: OpenSim XML documents with more components of the model, read for their
+    contact geometry (the Rajagopal example keeps its ``ContactGeometrySet`` in a separate file)."""
+    return _Parser(Path(path), extra_files).parse()
