@@ -352,24 +352,18 @@ class OCP:
         guess = dict(guess or {})
         n_pts = self._n_pts
         parts = []
-        for blocks, nominal_name in ((self._states, "state"), (self._controls, "control")):
-            del nominal_name
+        for blocks in (self._states, self._controls):
             rows = []
             for b in blocks:
                 value = guess.get(b.name)
-                if value is None:
-                    lo = np.where(np.isfinite(b.lower), b.lower, 0.0)
-                    hi = np.where(np.isfinite(b.upper), b.upper, 0.0)
-                    value = np.clip(np.zeros(b.size), lo, hi) if not (np.isfinite(b.lower) & np.isfinite(b.upper)).all() \
-                        else (b.lower + b.upper) / 2
+                if value is None:  # bounded: mid-range; otherwise zero (moved into its bounds)
+                    bounded = np.isfinite(b.lower) & np.isfinite(b.upper)
+                    mid = np.where(bounded, (np.where(bounded, b.lower, 0) + np.where(bounded, b.upper, 0)) / 2, 0.0)
+                    value = np.where(bounded, mid, np.clip(0.0, b.lower, b.upper))
                 value = np.asarray(value, dtype=float)
                 if value.ndim == 1:
                     value = np.repeat(value[:, None], n_pts, axis=1)
-                if value.shape[1] != n_pts:
-                    src = np.linspace(0, 1, value.shape[1])
-                    dst = np.linspace(0, 1, n_pts)
-                    value = np.vstack([np.interp(dst, src, row) for row in value])
-                rows.append(value / b.nominal[:, None])
+                rows.append(self._to_points(value) / b.nominal[:, None])
             if rows:
                 parts.append(np.vstack(rows).ravel(order="F"))
         if self.free_time:
