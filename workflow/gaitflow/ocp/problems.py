@@ -259,3 +259,57 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     ocp.build(ipopt=ipopt)
     grf_fn, feet = contact_forces(gait)
     return GaitProblem2D(ocp, gait, names, list(muscles.names), torques, grf_fn, feet, mode)
+
+
+def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], *, n_intervals: int = 25,
+                   scheme: str = "hermite-simpson", final_time: float = 1.0, optimal_torque: float = 300.0,
+                   residual_force: float = 10.0, residual_moment: float = 5.0,
+                   ipopt: Mapping[str, Any] | None = None) -> TrackingProblem:
+    """Torque-driven tracking of a full-body trial (no symmetry): ideal torques on every
+    non-pelvis coordinate; pelvis residuals |R| <= residual_force (N) / residual_moment (N m) as
+    bounded controls; cost as :func:`build_track_2d` (coordinates, per-foot GRF, effort)."""
+    names = list(model.independent)
+    pelvis = [c for c in names if c.startswith("pelvis")]
+    actuated = [c for c in names if c not in pelvis]
+    gait = GaitModel(model, contacts, {c: optimal_torque for c in actuated})
+    nq, na, nr = len(names), len(actuated), len(pelvis)
+    ocp = OCP(n_intervals, scheme, final_time=final_time)
+    q_ref = ocp.node_parameter("q_ref", nq)
+    grf_ref = ocp.node_parameter("grf_ref", 6)
+    w_q, w_grf, w_e = ocp.parameter("w_q"), ocp.parameter("w_grf"), ocp.parameter("w_effort")
+    lo = np.array([model.coordinates[c].range[0] for c in names])
+    hi = np.array([model.coordinates[c].range[1] for c in names])
+    nominal = np.where(np.isfinite(hi - lo), np.maximum((hi - lo) / 2, 0.1), 1.0)
+    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
+    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
+    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
+                interpolate_midpoint=False)
+    ocp.control("torque", na, lower=-1, upper=1, labels=[f"{c}.actuator" for c in actuated])
+    limits = np.array([residual_force if model.coordinates[c].motion_type == "translational" else residual_moment
+                       for c in pelvis])
+    ocp.control("residual", nr, lower=-limits, upper=limits, nominal=limits, labels=[f"{c}.residual" for c in pelvis])
+    ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"]})
+    index = {c: i for i, c in enumerate(names)}
+    weight = gait.weight
+
+    def applied(u: dict) -> Any:
+        tau = [0] * nq
+        for k, c in enumerate(actuated):
+            tau[index[c]] = optimal_torque * u["torque"][k]
+        for k, c in enumerate(pelvis):
+            tau[index[c]] = u["residual"][k]
+        return ca.vertcat(*tau)
+
+    ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(u))[0] / weight, 0.0, 0.0,
+                        name="dynamics")
+
+    def tracking(x: dict, u: dict, t: Any) -> Any:
+        _, grf = gait.contact_wrenches(x["q"], x["qd"])
+        grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
+        return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
+                + w_e * ca.sumsqr(u["torque"]))
+
+    ocp.integral(tracking)
+    ocp.build(ipopt=ipopt)
+    grf_fn, feet = contact_forces(gait)
+    return TrackingProblem(ocp, gait, names, actuated, grf_fn, feet)
