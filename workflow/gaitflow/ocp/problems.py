@@ -51,6 +51,28 @@ class TrackingProblem:
         return table
 
 
+def _declare_skeleton(ocp: OCP, model: OsimModel, names: list[str],
+                      bounds: Mapping[str, tuple[float, float]] | None = None) -> None:
+    """States q (bounded by the coordinate ranges, or ``bounds``) and qd, and the accelerations qdd
+    of implicit dynamics as controls (free at Hermite-Simpson midpoints, as in Moco)."""
+    lo = np.array([model.coordinates[c].range[0] for c in names])
+    hi = np.array([model.coordinates[c].range[1] for c in names])
+    for c, (a, b) in (bounds or {}).items():
+        lo[names.index(c)], hi[names.index(c)] = a, b
+    nominal = np.where(np.isfinite(hi - lo), np.maximum((hi - lo) / 2, 0.1), 1.0)
+    ocp.state("q", len(names), lower=lo, upper=hi, nominal=nominal, labels=names)
+    ocp.state("qd", len(names), lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
+    ocp.control("qdd", len(names), lower=-500, upper=500, nominal=50.0,
+                labels=[f"{c}.acceleration" for c in names], interpolate_midpoint=False)
+
+
+def _tracking_error(gait: GaitModel, x: dict, q_ref: Any, grf_ref: Any) -> tuple[Any, Any]:
+    """(|q - q_ref|^2, |(GRF - GRF_ref) / BW|^2) with GRF = (left xyz, right xyz) of the contacts."""
+    _, grf = gait.contact_wrenches(x["q"], x["qd"])
+    grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
+    return ca.sumsqr(x["q"] - q_ref), ca.sumsqr((grf_vec - grf_ref) / gait.weight)
+
+
 def reference_on_mesh(coordinates: pd.DataFrame, grf: pd.DataFrame, names: list[str], n_intervals: int,
                       final_time: float) -> dict[str, np.ndarray]:
     """Reference q (rad/m) with spline speeds/accelerations, and per-foot GRF (3 x 2) on the mesh."""
@@ -80,14 +102,7 @@ def build_track_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     q_ref = ocp.node_parameter("q_ref", nq)
     grf_ref = ocp.node_parameter("grf_ref", 6)
     w_q, w_grf, w_e = ocp.parameter("w_q"), ocp.parameter("w_grf"), ocp.parameter("w_effort")
-    lo = np.array([model.coordinates[c].range[0] for c in names])
-    hi = np.array([model.coordinates[c].range[1] for c in names])
-    nominal = np.maximum(np.minimum(np.abs(lo), np.abs(hi)), 0.1)
-    nominal = np.where(np.isfinite(nominal), nominal, 1.0)
-    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
-    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
-    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
-                interpolate_midpoint=False)
+    _declare_skeleton(ocp, model, names)
     ocp.control("torque", na, lower=-1, upper=1, labels=[f"{c}.actuator" for c in actuated])
     ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"]})
     index = [names.index(c) for c in actuated]
@@ -107,10 +122,8 @@ def build_track_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     ocp.path_constraint(residual, 0.0, 0.0, name="dynamics")
 
     def tracking(x: dict, u: dict, t: Any) -> Any:
-        _, grf = gait.contact_wrenches(x["q"], x["qd"])
-        grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
-        return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
-                + w_e * ca.sumsqr(u["torque"]))
+        q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+        return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["torque"])
 
     ocp.integral(tracking)
     perm, sign = mirror_permutation(names)
@@ -183,16 +196,8 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     gait = GaitModel(model, contacts, dict(zip(torques, optimal, strict=True)))
     nq, nm, nt = len(names), len(muscles.names), len(torques)
     ocp = OCP(n_intervals, scheme, final_time=final_time)
-    lo = np.array([model.coordinates[c].range[0] for c in names])
-    hi = np.array([model.coordinates[c].range[1] for c in names])
-    for c, (a, b) in (bounds or {}).items():
-        lo[names.index(c)], hi[names.index(c)] = a, b
-    nominal = np.where(np.isfinite(hi - lo), np.maximum((hi - lo) / 2, 0.1), 1.0)
-    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
-    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
+    _declare_skeleton(ocp, model, names, bounds)
     ocp.state("a", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.activation" for m in muscles.names])
-    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
-                interpolate_midpoint=False)
     ocp.control("e", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.excitation" for m in muscles.names])
     ocp.control("torque", nt, lower=-1.0, upper=1.0, labels=[f"{c}.actuator" for c in torques])
     ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"], "a": muscles.activation_dynamics(u["e"], x["a"])})
@@ -233,10 +238,8 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         w_q, w_grf, w_e, w_r = (ocp.parameter(n) for n in ("w_q", "w_grf", "w_effort", "w_reserve"))
 
         def cost(x: dict, u: dict, t: Any) -> Any:
-            _, grf = gait.contact_wrenches(x["q"], x["qd"])
-            grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
-            return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
-                    + w_e * ca.sumsqr(u["e"]) / nm + w_r * ca.sumsqr(u["torque"]))
+            q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+            return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["e"]) / nm + w_r * ca.sumsqr(u["torque"])
 
         ocp.integral(cost)
     else:
@@ -277,13 +280,7 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     q_ref = ocp.node_parameter("q_ref", nq)
     grf_ref = ocp.node_parameter("grf_ref", 6)
     w_q, w_grf, w_e = ocp.parameter("w_q"), ocp.parameter("w_grf"), ocp.parameter("w_effort")
-    lo = np.array([model.coordinates[c].range[0] for c in names])
-    hi = np.array([model.coordinates[c].range[1] for c in names])
-    nominal = np.where(np.isfinite(hi - lo), np.maximum((hi - lo) / 2, 0.1), 1.0)
-    ocp.state("q", nq, lower=lo, upper=hi, nominal=nominal, labels=names)
-    ocp.state("qd", nq, lower=-20, upper=20, nominal=5.0, labels=[f"{c}.speed" for c in names])
-    ocp.control("qdd", nq, lower=-500, upper=500, nominal=50.0, labels=[f"{c}.acceleration" for c in names],
-                interpolate_midpoint=False)
+    _declare_skeleton(ocp, model, names)
     ocp.control("torque", na, lower=-1, upper=1, labels=[f"{c}.actuator" for c in actuated])
     limits = np.array([residual_force if model.coordinates[c].motion_type == "translational" else residual_moment
                        for c in pelvis])
@@ -304,10 +301,8 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
                         name="dynamics")
 
     def tracking(x: dict, u: dict, t: Any) -> Any:
-        _, grf = gait.contact_wrenches(x["q"], x["qd"])
-        grf_vec = ca.vertcat(grf["grf_l"], grf["grf_r"])
-        return (w_q * ca.sumsqr(x["q"] - q_ref) + w_grf * ca.sumsqr((grf_vec - grf_ref) / weight)
-                + w_e * ca.sumsqr(u["torque"]))
+        q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+        return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["torque"])
 
     ocp.integral(tracking)
     ocp.build(ipopt=ipopt)
