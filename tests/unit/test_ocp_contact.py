@@ -282,3 +282,20 @@ def test_symbolic_parameters_and_backend_errors() -> None:
         sphere_half_space_force([0, 0, 0], [0, 0, 0], 0.03, [0, 0, 0], [0, 1, 0], SHIPPED, backend="jax")
     with pytest.raises(ValueError, match="3-vector"):
         sphere_half_space_force([0, 0], [0, 0, 0], 0.03, [0, 0, 0], [0, 1, 0], SHIPPED, backend="numpy")
+
+
+def test_friction_smoothing_is_close_to_the_exact_min() -> None:
+    """The OCPs' smooth min differs from OpenSim's min(vr, 1) by at most sqrt(eps)/2 in the friction
+    ramp: with mu = 0.8 and eps = 1e-4 the tangential force changes by <= 0.5 % of the normal force."""
+    from gaitflow.ocp.contact import SmoothContactParameters, sphere_half_space_force
+
+    params = SmoothContactParameters(3067776.0, 2.0, 0.8, 0.8, 0.5, 0.2)
+    worst = 0.0
+    for slip in np.linspace(0.0, 0.6, 61):
+        args = (np.array([0.0, 0.03, 0.0]), np.array([slip, 0.0, 0.0]), 0.035, np.zeros(3), np.array([0.0, 1.0, 0.0]),
+                params)
+        exact, _ = sphere_half_space_force(*args, backend="numpy")
+        smooth, _ = sphere_half_space_force(*args, backend="numpy", friction_smoothing=1e-4)
+        assert smooth[1] == exact[1]  # normal force untouched
+        worst = max(worst, abs(smooth[0] - exact[0]) / exact[1])
+    assert 0.0 < worst <= 0.8 * 0.5 * 1e-2 + 1e-12

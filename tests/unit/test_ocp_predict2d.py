@@ -119,3 +119,16 @@ def test_no_foot_sliding_under_load(chain) -> None:
             height = data.oMf[pm.getFrameId(name)].translation[1] - sphere.radius
             if height < 0.005 and abs(v[1]) < 0.1:  # this sphere stands on the ground
                 assert abs(v[0]) < 0.1, (name, k, v)
+
+
+def test_warm_re_solve_after_a_speed_change(chain) -> None:
+    """The IOC pattern: the built problem re-solved warm from the last solution with a new task
+    value. Measured: 16 iterations, ~1 s for +5 % speed (friction smoothing on; with OpenSim's
+    exact min it stalled at 3000 iterations)."""
+    *_, predict, psol, speed = chain
+    warm = predict.ocp.solve({"speed": speed * 1.05}, warm_start=psol)
+    assert warm.report.success, warm.report
+    assert warm.report.iterations < 100
+    tx = predict.coordinates.index("pelvis_tx")
+    q = warm.states["q"]
+    assert (q[tx, -1] - q[tx, 0]) / warm.final_time == pytest.approx(speed * 1.05, rel=1e-6)

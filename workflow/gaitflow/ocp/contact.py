@@ -29,8 +29,12 @@ enforces non-null derivatives"; named ``derivative_smoothing`` here and in some 
 
 Smoothness: every term is C-infinity except ``min(vr, 1)`` which OpenSim keeps as a true
 ``min`` -- the friction coefficient has a kink (continuous value, jump in slope) at slip speed
-``vs = v_trans``. It is kept exactly (``fmin``): CasADi differentiates the active branch, so
-gradients and Hessians are exact everywhere except on that one surface.
+``vs = v_trans``. By default it is kept exactly (``fmin``): CasADi differentiates the active
+branch, so gradients and Hessians are exact everywhere except on that one surface. With
+``friction_smoothing=eps`` the min becomes ``(a + b - sqrt((a - b)^2 + eps)) / 2`` (within
+sqrt(eps)/2 of it): the optimal control problems use eps = 1e-4, because IPOPT warm re-solves of
+the predictive gait stall on the kink (measured: a 1-5 % speed change from a predicted gait hit
+3000 iterations with the exact min, 16-24 iterations with the smooth one).
 
 ContactHalfSpace convention (OpenSim/Simbody): the solid occupies ``x > 0`` of the half-space
 frame (location + body-fixed XYZ orientation on its socket frame); the contact normal ``n`` is
@@ -260,6 +264,7 @@ def sphere_half_space_force(sphere_position: Any, sphere_velocity: Any, radius: 
                             plane_point: Any, plane_normal: Any, params: SmoothContactParameters, *,
                             sphere_angular_velocity: Any = None, plane_velocity: Any = None,
                             plane_angular_velocity: Any = None,
+                            friction_smoothing: float | None = None,
                             backend: str = "casadi") -> tuple[Any, Any]:
     """Force on the sphere and its application point, both in ground, of OpenSim's
     ``SmoothSphereHalfSpaceForce`` (formulas in the module docstring).
@@ -320,6 +325,10 @@ def sphere_half_space_force(sphere_position: Any, sphere_velocity: Any, radius: 
     vslip = xp.sqrt(xp.dot(vtangent, vtangent) + cf)
     vrel = vslip / params.transition_velocity
     us, ud, uv = params.static_friction, params.dynamic_friction, params.viscous_friction
-    ff = fhc_smooth * (xp.fmin(vrel, 1.0) * (ud + 2.0 * (us - ud) / (1.0 + vrel * vrel)) + uv * vslip)
+    if friction_smoothing is None:  # OpenSim's exact min (a kink at vslip = transition velocity)
+        ramp = xp.fmin(vrel, 1.0)
+    else:  # smooth min: 1/2 (a + b - sqrt((a - b)^2 + eps)), within sqrt(eps)/2 of min(a, b)
+        ramp = 0.5 * (vrel + 1.0 - xp.sqrt((vrel - 1.0) ** 2 + friction_smoothing))
+    ff = fhc_smooth * (ramp * (ud + 2.0 * (us - ud) / (1.0 + vrel * vrel)) + uv * vslip)
     force = fhc_smooth * m - ff * vtangent / vslip
     return force, point

@@ -47,6 +47,8 @@ class GaitModel:
     model: OsimModel
     contacts: Mapping[str, SmoothSphereContact]
     torque_actuators: Mapping[str, float] = field(default_factory=dict)  # coordinate -> optimal force (N m)
+    #: smooth min in the contact friction (see gaitflow.ocp.contact); None = OpenSim's exact kink
+    friction_smoothing: float | None = 1e-4
 
     def __post_init__(self) -> None:
         self.sym = SymbolicModel(self.model)
@@ -79,7 +81,8 @@ class GaitModel:
             omega_hat = rdot @ rot.T
             omega = ca.vertcat(omega_hat[2, 1], omega_hat[0, 2], omega_hat[1, 0])
             force, at = sphere_half_space_force(position, velocity, sphere.radius, point, normal, contact.parameters,
-                                                sphere_angular_velocity=omega, backend="casadi")
+                                                sphere_angular_velocity=omega, backend="casadi",
+                                                friction_smoothing=self.friction_smoothing)
             local = world_force_to_local(joints[jid], force, at)
             if jid in fext:
                 fext[jid] = (fext[jid][0] + local[0], fext[jid][1] + local[1])
