@@ -14,52 +14,18 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from gaitflow.io import ground_reactions, read_external_loads, read_storage
-from gaitflow.model.osim import read_osim
-from gaitflow.muscles.degroote import MuscleSet
-from gaitflow.muscles.paths import read_muscle_paths
-from gaitflow.muscles.wrapping import read_wrap_objects
-from gaitflow.ocp.contact import read_smooth_contacts
 from gaitflow.ocp.gait import mirror_permutation
-from gaitflow.ocp.problems import build_gait_2d, build_track_2d, fit_muscle_surrogates, reference_on_mesh
+from gaitflow.ocp.problems import predict_2d_chain
 
 DATA = Path(__file__).resolve().parents[2] / "data/opensim_moco_2d_walking"
-MODEL = DATA / "2D_gait.osim"
 N = 14  # 15 mesh nodes
-BOUNDS = {  # the adaptive-IOC study's bounds (deg -> rad; m)
-    "hip_flexion_l": np.radians((-15, 60)), "hip_flexion_r": np.radians((-15, 60)),
-    "knee_angle_l": np.radians((-70, 5)), "knee_angle_r": np.radians((-70, 5)),
-    "ankle_angle_l": np.radians((-15, 25)), "ankle_angle_r": np.radians((-15, 25)),
-    "pelvis_tx": (0.0, 1.0), "pelvis_ty": (0.75, 1.25), "pelvis_tilt": np.radians((-20, 20)),
-}
 
 
 @pytest.fixture(scope="module")
 def chain():
-    model = read_osim(MODEL)
-    contacts = read_smooth_contacts(MODEL)
-    coords = read_storage(DATA / "referenceCoordinates.sto").data
-    grf = ground_reactions(read_external_loads(DATA / "referenceGRF.xml"), read_storage(DATA / "referenceGRF.sto"))
-    final_time = float(coords["time"].iloc[-1])
-    lo = np.array([BOUNDS.get(c, model.coordinates[c].range)[0] for c in model.independent])
-    hi = np.array([BOUNDS.get(c, model.coordinates[c].range)[1] for c in model.independent])
-    polys, fit = fit_muscle_surrogates(model, read_muscle_paths(MODEL), read_wrap_objects(MODEL), lo, hi,
-                                       samples=300, order=4)
-    muscles = MuscleSet.from_osim(MODEL, activation_dynamics_smoothing=10.0)
-    torque = build_track_2d(model, contacts, n_intervals=N, final_time=final_time)
-    ref = reference_on_mesh(coords, grf, torque.coordinates, N, final_time)
-    tsol = torque.ocp.solve(torque.parameters(ref, {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}), torque.guess(ref))
-    track = build_gait_2d(model, contacts, muscles, polys, mode="track", n_intervals=N, final_time=final_time,
-                          bounds=BOUNDS)
-    params = {"q_ref": ref["q"], "grf_ref": ref["grf"], "w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1, "w_reserve": 0.1}
-    msol = track.ocp.solve(params, {"q": tsol.states["q"], "qd": tsol.states["qd"], "qdd": tsol.controls["qdd"],
-                                    "a": np.full(18, 0.2), "e": np.full(18, 0.2)})
-    speed = float((ref["q"][0 + track.coordinates.index("pelvis_tx"), -1]
-                   - ref["q"][track.coordinates.index("pelvis_tx"), 0]) / final_time)
-    predict = build_gait_2d(model, contacts, muscles, polys, mode="predict", n_intervals=N, final_time=final_time,
-                            bounds=BOUNDS)
-    psol = predict.ocp.solve({"speed": speed}, {**msol.states, **msol.controls})
-    return model, fit, ref, msol, predict, psol, speed
+    c = predict_2d_chain(DATA / "2D_gait.osim", DATA / "referenceCoordinates.sto", DATA / "referenceGRF.sto",
+                         DATA / "referenceGRF.xml", n_intervals=N)
+    return c.model, c.surrogate_fit, c.reference, c.track_solution, c.predict, c.predict_solution, c.speed
 
 
 def test_surrogates_fit_the_paths(chain) -> None:

@@ -15,12 +15,15 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from gaitflow.model.osim import OsimModel
+from gaitflow.model.osim import OsimModel, read_osim
 from gaitflow.ocp.contact import SmoothSphereContact
 from gaitflow.ocp.gait import GaitModel, contact_forces, mirror_permutation
 from gaitflow.ocp.transcription import OCP, Solution
 
-__all__ = ["TrackingProblem", "build_track_2d", "reference_on_mesh"]
+__all__ = [
+    "BOUNDS_2D", "Chain2D", "GaitProblem2D", "TrackingProblem", "build_gait_2d", "build_track_2d", "build_track_3d",
+    "fit_muscle_surrogates", "predict_2d_chain", "reference_on_mesh",
+]
 
 #: 2D model coordinates that do not mirror: the pelvis and the lumbar joint keep their values.
 _TRANSLATING = ("pelvis_tx",)
@@ -308,3 +311,76 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     ocp.build(ipopt=ipopt)
     grf_fn, feet = contact_forces(gait)
     return TrackingProblem(ocp, gait, names, actuated, grf_fn, feet)
+
+
+#: The adaptive-IOC study's bounds for the 2D model (rad; m).
+BOUNDS_2D = {
+    "hip_flexion_l": tuple(np.radians((-15, 60))), "hip_flexion_r": tuple(np.radians((-15, 60))),
+    "knee_angle_l": tuple(np.radians((-70, 5))), "knee_angle_r": tuple(np.radians((-70, 5))),
+    "ankle_angle_l": tuple(np.radians((-15, 25))), "ankle_angle_r": tuple(np.radians((-15, 25))),
+    "pelvis_tx": (0.0, 1.0), "pelvis_ty": (0.75, 1.25), "pelvis_tilt": tuple(np.radians((-20, 20))),
+}
+
+
+@dataclass
+class Chain2D:
+    """The 2D chain's problems, solutions and timings (s)."""
+
+    model: OsimModel
+    reference: dict[str, np.ndarray]
+    surrogate_fit: pd.DataFrame
+    track: GaitProblem2D
+    track_solution: Solution
+    predict: GaitProblem2D
+    predict_solution: Solution
+    speed: float
+    timings: dict[str, float]
+
+
+def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_intervals: int = 14,  # noqa: ANN001
+                     bounds: Mapping[str, tuple[float, float]] = BOUNDS_2D) -> Chain2D:
+    """Torque-driven tracking -> muscle-driven tracking (warm from it) -> predictive half cycle at
+    the reference's average speed and duration (warm from the muscle tracking)."""
+    import time
+
+    from gaitflow.io import ground_reactions, read_external_loads, read_storage
+    from gaitflow.muscles.degroote import MuscleSet
+    from gaitflow.muscles.paths import read_muscle_paths
+    from gaitflow.muscles.wrapping import read_wrap_objects
+    from gaitflow.ocp.contact import read_smooth_contacts
+
+    clock = time.perf_counter
+    timings: dict[str, float] = {}
+    model = read_osim(model_path)
+    contacts = read_smooth_contacts(model_path)
+    coords = read_storage(coordinates_path).data
+    grf = ground_reactions(read_external_loads(loads_path), read_storage(grf_path))
+    final_time = float(coords["time"].iloc[-1])
+    lo = np.array([bounds.get(c, model.coordinates[c].range)[0] for c in model.independent])
+    hi = np.array([bounds.get(c, model.coordinates[c].range)[1] for c in model.independent])
+    start = clock()
+    polys, fit = fit_muscle_surrogates(model, read_muscle_paths(model_path), read_wrap_objects(model_path), lo, hi,
+                                       samples=300, order=4)
+    timings["surrogates_s"] = clock() - start
+    muscles = MuscleSet.from_osim(model_path, activation_dynamics_smoothing=10.0)
+    start = clock()
+    torque = build_track_2d(model, contacts, n_intervals=n_intervals, final_time=final_time)
+    ref = reference_on_mesh(coords, grf, torque.coordinates, n_intervals, final_time)
+    tsol = torque.ocp.solve(torque.parameters(ref, {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}), torque.guess(ref))
+    timings["torque_track_s"] = clock() - start
+    start = clock()
+    track = build_gait_2d(model, contacts, muscles, polys, mode="track", n_intervals=n_intervals,
+                          final_time=final_time, bounds=bounds)
+    timings["muscle_track_build_s"] = clock() - start
+    params = {"q_ref": ref["q"], "grf_ref": ref["grf"], "w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1, "w_reserve": 0.1}
+    msol = track.ocp.solve(params, {"q": tsol.states["q"], "qd": tsol.states["qd"], "qdd": tsol.controls["qdd"],
+                                    "a": np.full(len(muscles.names), 0.2), "e": np.full(len(muscles.names), 0.2)})
+    tx = track.coordinates.index("pelvis_tx")
+    speed = float((ref["q"][tx, -1] - ref["q"][tx, 0]) / final_time)
+    start = clock()
+    predict = build_gait_2d(model, contacts, muscles, polys, mode="predict", n_intervals=n_intervals,
+                            final_time=final_time, bounds=bounds)
+    timings["predict_build_s"] = clock() - start
+    psol = predict.ocp.solve({"speed": speed}, {**msol.states, **msol.controls})
+    return Chain2D(model, ref, fit, track, msol, predict, psol, speed, timings)
+
