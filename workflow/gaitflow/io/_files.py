@@ -36,3 +36,26 @@ def parse_xml(path: str | Path, element: str, what: str) -> ET.Element:
     if found is None:
         raise DataError(f"no <{element}> element: not {what}", path=path)
     return found
+
+
+def xml_text(element: ET.Element | None) -> str:
+    """An element's stripped text ('' when the element or its text is absent)."""
+    return "" if element is None or element.text is None else element.text.strip()
+
+
+def xml_numbers(element: ET.Element | None, n: int | None, what: str, path: str | Path,
+                *, key: str | None = None) -> list[float] | None:
+    """The whitespace-separated numbers of an element (None when absent or empty).
+
+    DataError (naming ``what``, the file and ``key``) for a non-numeric value, or when ``n`` is
+    given and the count differs."""
+    text = xml_text(element)
+    if not text:
+        return None
+    try:
+        values = [float(v) for v in text.split()]
+    except ValueError:
+        raise DataError(f"{what} is not numeric: {text!r}", path=path, key=key) from None
+    if n is not None and len(values) != n:
+        raise DataError(f"{what} has {len(values)} values, expected {n}", path=path, key=key)
+    return values

@@ -71,7 +71,7 @@ import pandas as pd
 import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml
+from gaitflow.io._files import parse_xml, xml_numbers
 from gaitflow.io.trc import MarkerTrajectories
 from gaitflow.model.functions import Function, LinearFunction, MultiplierFunction
 from gaitflow.model.osim import GROUND, Axis, Body, OsimModel
@@ -141,16 +141,7 @@ def _bool(element: ET.Element | None, default: bool) -> bool:
 
 
 def _numbers(element: ET.Element | None, n: int | None, what: str, path: Path) -> list[float] | None:
-    text = _text(element)
-    if text is None or text == "":
-        return None
-    try:
-        values = [float(v) for v in text.split()]
-    except ValueError:
-        raise DataError(f"{what} is not numeric: {text!r}", path=path, key=what) from None
-    if n is not None and len(values) != n:
-        raise DataError(f"{what} has {len(values)} values, expected {n}", path=path, key=what)
-    return values
+    return xml_numbers(element, n, what, path, key=what)
 
 
 def _inline_or_file(element: ET.Element | None, tag: str, directory: Path, path: Path) -> tuple[ET.Element | None, Path]:

@@ -473,10 +473,6 @@ class MuscleSet:
                                    self.deactivation_time_constant, self.activation_dynamics_smoothing)
 
 
-def _text(element: ET.Element | None) -> str:
-    return "" if element is None or element.text is None else element.text.strip()
-
-
 def read_degroote_properties(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
     """The DeGrooteFregly2016Muscle-specific properties of every muscle of an .osim file (one
     row per muscle, columns ``muscle`` + :data:`OPENSIM_DEFAULTS` keys). A property the muscle
@@ -484,7 +480,7 @@ def read_degroote_properties(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
     muscles of other types get OpenSim's DeGroote defaults (their own
     ``ignore_tendon_compliance``). Raises :class:`DataError` for a value that is not a number
     or a boolean."""
-    from gaitflow.io._files import parse_xml
+    from gaitflow.io._files import parse_xml, xml_text
     from gaitflow.muscles.paths import _muscle_elements
     from gaitflow.muscles.wrapping import _defaults
 
@@ -500,7 +496,7 @@ def read_degroote_properties(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
             if kind != "DeGrooteFregly2016Muscle" and tag != "ignore_tendon_compliance":
                 row[tag] = default
                 continue
-            text = next((_text(s.find(tag)) for s in sources if s is not None and _text(s.find(tag))), "")
+            text = next((xml_text(s.find(tag)) for s in sources if s is not None and xml_text(s.find(tag))), "")
             if not text:
                 row[tag] = default
             elif tag in _BOOL_PROPERTIES:

@@ -28,7 +28,7 @@ from pathlib import Path
 import pandas as pd
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import parse_xml
+from gaitflow.io._files import parse_xml, xml_text
 from gaitflow.muscles.paths import _muscle_elements
 from gaitflow.muscles.wrapping import _defaults
 
@@ -71,10 +71,6 @@ _TIME_CONSTANTS = {  # OpenSim defaults (activation, deactivation), s
 _NAN = math.nan
 
 
-def _text(element: ET.Element | None) -> str:
-    return "" if element is None or element.text is None else element.text.strip()
-
-
 def _number(elements: list[ET.Element | None], tag: str, muscle: str, path: Path) -> float | None:
     """First value of ``tag`` found among ``elements`` (the muscle, then its template)."""
     for element in elements:
@@ -84,12 +80,12 @@ def _number(elements: list[ET.Element | None], tag: str, muscle: str, path: Path
         if child is None:
             # OpenSim 3 Millard files keep the time constants in an activation sub-object
             child = element.find(f"MuscleFirstOrderActivationDynamicModel/{tag}")
-        if child is not None and _text(child):
+        if child is not None and xml_text(child):
             try:
-                return float(_text(child))
+                return float(xml_text(child))
             except ValueError as exc:
                 raise DataError(
-                    f"muscle {muscle!r}: <{tag}> is not a number: {_text(child)!r}", path=path
+                    f"muscle {muscle!r}: <{tag}> is not a number: {xml_text(child)!r}", path=path
                 ) from exc
     return None
 

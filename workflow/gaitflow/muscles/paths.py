@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml
+from gaitflow.io._files import parse_xml, xml_numbers, xml_text
 from gaitflow.muscles import wrapping as _w
 from gaitflow.muscles.wrapping import WrapObject, read_wrap_objects
 
@@ -135,20 +135,6 @@ class MusclePath:
 
 
 # --------------------------------------------------------------------------- reading
-def _text(element: ET.Element | None) -> str:
-    return "" if element is None or element.text is None else element.text.strip()
-
-
-def _numbers(element: ET.Element | None, n: int, what: str, path: Path) -> list[float] | None:
-    if element is None or not _text(element):
-        return None
-    try:
-        values = [float(v) for v in _text(element).split()]
-    except ValueError as exc:
-        raise DataError(f"{what} is not numeric: {_text(element)!r}", path=path) from exc
-    if len(values) != n:
-        raise DataError(f"{what} has {len(values)} values, expected {n}", path=path)
-    return values
 
 
 def _last_name(socket_path: str) -> str:
@@ -176,7 +162,7 @@ def _coordinate_ranges(model: ET.Element, path: Path) -> dict[str, tuple[float, 
         name = coordinate.get("name")
         if not name:
             continue
-        values = _numbers(coordinate.find("range"), 2, f"range of coordinate {name!r}", path)
+        values = xml_numbers(coordinate.find("range"), 2, f"range of coordinate {name!r}", path)
         ranges.setdefault(name, (values[0], values[1]) if values else (-10.0, 10.0))
     return ranges
 
@@ -184,7 +170,7 @@ def _coordinate_ranges(model: ET.Element, path: Path) -> dict[str, tuple[float, 
 def _frame_body(point: ET.Element, muscle: str, bodies: set[str], ground_name: str, path: Path) -> str:
     """Body a path point is attached to: 4.x ``socket_parent_frame`` or 3.x ``<body>``."""
     owner = f"{point.tag} {point.get('name', '')!r} of muscle {muscle!r}"
-    socket = _text(point.find("socket_parent_frame"))
+    socket = xml_text(point.find("socket_parent_frame"))
     if socket:
         parts = [part for part in socket.split("/") if part not in ("", "..", ".")]
         if len(parts) == 1 and parts[0] in (GROUND, ground_name):
@@ -197,7 +183,7 @@ def _frame_body(point: ET.Element, muscle: str, bodies: set[str], ground_name: s
                 "model (gaitflow supports path points on bodies and ground)"
             )
     else:
-        name = _text(point.find("body"))
+        name = xml_text(point.find("body"))
         if not name:
             raise ModelError(f"{path}: {owner} names no body (socket_parent_frame or body)")
         if name == ground_name:
@@ -208,10 +194,10 @@ def _frame_body(point: ET.Element, muscle: str, bodies: set[str], ground_name: s
 
 
 def _coordinate_of(element: ET.Element, socket: str, plain: str) -> str | None:
-    value = _text(element.find(socket))
+    value = xml_text(element.find(socket))
     if value:
         return _last_name(value)
-    value = _text(element.find(plain))
+    value = xml_text(element.find(plain))
     return value or None
 
 
@@ -235,7 +221,7 @@ def _read_point(
     kind, name = element.tag, element.get("name", "")
     owner = f"{kind} {name!r} of muscle {muscle!r}"
     body = _frame_body(element, muscle, bodies, ground_name, path)
-    location = _numbers(element.find("location"), 3, f"{owner}: <location>", path)
+    location = xml_numbers(element.find("location"), 3, f"{owner}: <location>", path)
     loc = np.array(location if location is not None else [0.0, 0.0, 0.0])
 
     def coordinate(socket: str, plain: str) -> str | None:
@@ -250,7 +236,7 @@ def _read_point(
         coord = coordinate("socket_coordinate", "coordinate")
         if coord is None:
             raise ModelError(f"{path}: {owner} names no coordinate")
-        rng = _numbers(element.find("range"), 2, f"{owner}: <range>", path) or [0.0, 0.0]
+        rng = xml_numbers(element.find("range"), 2, f"{owner}: <range>", path) or [0.0, 0.0]
         return ConditionalPathPoint(name, body, loc, coord, (rng[0], rng[1]))
     if kind in ("MovingPathPoint", "MovingMusclePoint"):
         fields: dict[str, Any] = {}
@@ -309,20 +295,20 @@ def read_muscle_paths(osim_path: str | os.PathLike[str]) -> dict[str, MusclePath
             raise ModelError(f"{path}: muscle {name!r} has {len(points)} path points; OpenSim needs at least 2")
         wraps = []
         for pw in geometry.findall("PathWrapSet/objects/PathWrap"):
-            wrap_object = _text(pw.find("wrap_object"))
+            wrap_object = xml_text(pw.find("wrap_object"))
             if wrap_object not in wrap_names:
                 raise ModelError(
                     f"{path}: PathWrap {pw.get('name', '')!r} of muscle {name!r} names wrap object "
                     f"{wrap_object!r}, which no body of the model has"
                 )
-            rng = _numbers(pw.find("range"), 2, f"range of PathWrap of muscle {name!r}", path) or [-1, -1]
+            rng = xml_numbers(pw.find("range"), 2, f"range of PathWrap of muscle {name!r}", path) or [-1, -1]
             start, end = int(rng[0]), int(rng[1])
             if start > len(points) or end > len(points):
                 raise ModelError(
                     f"{path}: PathWrap over {wrap_object!r} of muscle {name!r} has range {start} {end} "
                     f"beyond its {len(points)} path points"
                 )
-            wraps.append(PathWrap(wrap_object, _text(pw.find("method")) or "hybrid", (start, end)))
+            wraps.append(PathWrap(wrap_object, xml_text(pw.find("method")) or "hybrid", (start, end)))
         coordinates: list[str] = []
         for point in points:
             if isinstance(point, ConditionalPathPoint):

@@ -53,7 +53,7 @@ from typing import Union
 import numpy as np
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml
+from gaitflow.io._files import parse_xml, xml_numbers, xml_text
 
 __all__ = [
     "NO_WRAP",
@@ -202,23 +202,11 @@ def body_fixed_xyz(angles: np.ndarray | list[float]) -> np.ndarray:
     return rx @ ry @ rz
 
 
-def _text(element: ET.Element | None) -> str:
-    return "" if element is None or element.text is None else element.text.strip()
-
-
 def _floats(
     element: ET.Element, name: str, n: int, default: list[float], path: Path, owner: str
 ) -> list[float]:
-    child = element.find(name)
-    if child is None or not _text(child):
-        return list(default)
-    try:
-        values = [float(v) for v in _text(child).split()]
-    except ValueError as exc:
-        raise DataError(f"{owner}: <{name}> is not numeric: {_text(child)!r}", path=path) from exc
-    if len(values) != n:
-        raise DataError(f"{owner}: <{name}> has {len(values)} values, expected {n}", path=path)
-    return values
+    values = xml_numbers(element.find(name), n, f"{owner}: <{name}>", path)
+    return list(default) if values is None else values
 
 
 def _defaults(model: ET.Element) -> dict[str, ET.Element]:
@@ -245,8 +233,8 @@ def _wrap_object(element: ET.Element, body: str, template: ET.Element | None, pa
     def vec(tag: str, default: list[float]) -> np.ndarray:
         return np.array(_floats(prop(tag), tag, 3, default, path, owner))
 
-    quadrant = _text(prop("quadrant").find("quadrant")) or "Unassigned"
-    active = _text(prop("active").find("active")).lower() != "false"
+    quadrant = xml_text(prop("quadrant").find("quadrant")) or "Unassigned"
+    active = xml_text(prop("active").find("active")).lower() != "false"
     common = dict(
         name=name,
         body=body,
