@@ -479,6 +479,23 @@ class _Knotted(_Evaluated):
         near_last = inside & ~near_first & (np.abs(x - xn) <= ROUNDOFF_ERROR)
         return below, above, near_first, near_last
 
+    def _linear_ends(self, out: np.ndarray, x: np.ndarray, order: int) -> tuple[np.ndarray, ...]:
+        """Overwrite ``out`` (value, order 0, or slope, order 1) where OpenSim does not use the
+        segment polynomial: outside the knots the tangent lines at the end knots (slope ``_b``), on
+        an end knot that knot's own value/slope. Returns the regions for order-2 callers."""
+        xk, y, b = self._x, self._y, self._b
+        below, above, near_first, near_last = self._regions(x)
+        n1 = xk.size - 1
+        if order == 0:
+            out[below] = y[0] + (x[below] - xk[0]) * b[0]
+            out[above] = y[n1] + (x[above] - xk[n1]) * b[n1]
+            out[near_first] = y[0]
+            out[near_last] = y[n1]
+        elif order == 1:
+            out[below | near_first] = b[0]
+            out[above | near_last] = b[n1]
+        return below, above, near_first, near_last
+
 
 class SimmSpline(_Knotted):
     """OpenSim ``SimmSpline``: SIMM's interpolating cubic spline, tangent-line extrapolation.
@@ -517,20 +534,11 @@ class SimmSpline(_Knotted):
             out = b[k] + dx * (2.0 * c[k] + 3.0 * dx * d[k])
         else:
             out = 2.0 * c[k] + 6.0 * dx * d[k]
-        below, above, near_first, near_last = self._regions(x)
-        n1 = xk.size - 1
-        if order == 0:
-            out[below] = y[0] + (x[below] - xk[0]) * b[0]
-            out[above] = y[n1] + (x[above] - xk[n1]) * b[n1]
-            out[near_first] = y[0]
-            out[near_last] = y[n1]
-        elif order == 1:
-            out[below | near_first] = b[0]
-            out[above | near_last] = b[n1]
-        else:
+        below, above, near_first, near_last = self._linear_ends(out, x, order)
+        if order == 2:
             out[below | above] = 0.0
             out[near_first] = 2.0 * c[0]
-            out[near_last] = 2.0 * c[n1]
+            out[near_last] = 2.0 * c[-1]
         return out
 
     def _sym(self, x: Any, order: int) -> Any:
@@ -594,16 +602,7 @@ class PiecewiseLinearFunction(_Knotted):
             return np.zeros(x.shape)
         k = _opensim_segment(xk, x)
         out = y[k] + (x - xk[k]) * b[k] if order == 0 else b[k].astype(float)
-        below, above, near_first, near_last = self._regions(x)
-        n1 = xk.size - 1
-        if order == 0:
-            out[below] = y[0] + (x[below] - xk[0]) * b[0]
-            out[above] = y[n1] + (x[above] - xk[n1]) * b[n1]
-            out[near_first] = y[0]
-            out[near_last] = y[n1]
-        else:
-            out[below | near_first] = b[0]
-            out[above | near_last] = b[n1]
+        self._linear_ends(out, x, order)
         return out
 
     def _sym(self, x: Any, order: int) -> Any:
