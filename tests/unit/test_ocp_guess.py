@@ -27,24 +27,22 @@ def test_random_sinusoids_are_bounded_and_seeded() -> None:
     assert not np.allclose(g1["q"], random_sinusoids({"q": np.zeros(3)}, {"q": 1.0}, 100, seed=5)["q"])
 
 
-def test_previous_solution_on_a_new_mesh() -> None:
-    ocp = OCP(10, "hermite-simpson", final_time=1.0)
+def _minimum_effort_transfer(n: int) -> OCP:
+    """x'' = u from rest at 0 to rest at 1 in 1 s, min int u^2 (u* = 6 - 12 t)."""
+    ocp = OCP(n, "hermite-simpson", final_time=1.0)
     ocp.state("x", 1)
     ocp.state("v", 1)
     ocp.control("u", 1)
     ocp.dynamics(lambda x, u, t: {"x": x["v"], "v": u["u"]})
     ocp.endpoint_constraint(lambda x0, x1, tf: [x0["x"], x0["v"], x1["x"] - 1.0, x1["v"]], 0.0, 0.0)
     ocp.integral(lambda x, u, t: u["u"] ** 2)
-    sol = ocp.solve()
+    return ocp
+
+
+def test_previous_solution_on_a_new_mesh() -> None:
+    sol = _minimum_effort_transfer(10).solve()
     fine = from_solution(sol, 40)
     assert fine["u"].shape == (1, 41)
     np.testing.assert_allclose(fine["u"][0], 6 - 12 * np.linspace(0, 1, 41), atol=1e-5)  # u* is linear
-    finer = OCP(40, "hermite-simpson", final_time=1.0)
-    finer.state("x", 1)
-    finer.state("v", 1)
-    finer.control("u", 1)
-    finer.dynamics(lambda x, u, t: {"x": x["v"], "v": u["u"]})
-    finer.endpoint_constraint(lambda x0, x1, tf: [x0["x"], x0["v"], x1["x"] - 1.0, x1["v"]], 0.0, 0.0)
-    finer.integral(lambda x, u, t: u["u"] ** 2)
-    warm = finer.solve(guess=fine)
+    warm = _minimum_effort_transfer(40).solve(guess=fine)
     assert warm.report.success and warm.report.iterations <= 3
