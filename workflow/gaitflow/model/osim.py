@@ -34,7 +34,7 @@ import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
 from gaitflow.io._files import parse_xml
-from gaitflow.model.functions import Function, find_function, from_dict, read_function, to_dict
+from gaitflow.model.functions import Function, find_function, from_dict, to_dict
 
 __all__ = [
     "Axis",

@@ -52,7 +52,7 @@ from typing import Union
 
 import numpy as np
 
-from gaitflow.errors import DataError, ModelError
+from gaitflow.errors import ModelError
 from gaitflow.io._files import parse_xml, xml_numbers, xml_text
 
 __all__ = [

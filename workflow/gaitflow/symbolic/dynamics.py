@@ -150,7 +150,6 @@ def rnea(model: pin.Model, q: Vec, v: Vec, a: Vec,
     """Joint forces tau_pin = RNEA(q, v, a, fext); ``fext[j] = (f, n)`` in joint j's local frame."""
     nj = model.njoints
     gravity = ca.DM(model.gravity.linear)
-    omi: list[_SE3 | None] = [None] * nj
     vel = [(ca.DM.zeros(3), ca.DM.zeros(3))] + [None] * (nj - 1)
     acc = [(-gravity, ca.DM.zeros(3))] + [None] * (nj - 1)
     forces: list[list] = [[0, 0] for _ in range(nj)]
