@@ -7,7 +7,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup setup-test run test bench clean
+.PHONY: setup setup-test run test bench bench-moco clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -35,6 +35,12 @@ test: setup-test
 
 bench: setup-test
 	$(BIN)/python -m pytest tests/benchmarks -q -s
+
+# OpenSim Moco's example2DWalking (track, then predict) beside gaitflow's equivalents, same mesh.
+# Long: Moco's prediction takes tens of minutes on 2 cores. N=25 mesh intervals by default.
+N_INTERVALS ?= 25
+bench-moco: setup-test
+	$(BIN)/python -m tests.benchmarks.moco_comparison --n-intervals $(N_INTERVALS)
 
 clean:
 	rm -rf results logs benchmarks .snakemake

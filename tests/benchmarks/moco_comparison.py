@@ -1,0 +1,146 @@
+"""`make bench-moco`: OpenSim Moco's example2DWalking problems and gaitflow's equivalents on the
+same model, data and mesh, in one run.
+
+    python -m tests.benchmarks.moco_comparison [--n-intervals 25] [--moco-timeout 5400]
+
+Writes results/benchmarks/moco_comparison.json: a list of records {problem: "track" | "predict",
+tool: "moco" | "gaitflow", n_intervals, wall_s, iterations, objective, status} (gaitflow's records
+also carry `speedup_vs_moco`), and moco_comparison_gait.json: how far the two predicted gaits are
+apart (coordinates in deg RMS, ground reactions in body weights RMS).
+
+The problems differ where the tools do (see tests/benchmarks/moco_2d_walking.py): Moco's
+tracking cost is MocoTrack's (states + speeds, control effort x10, contact tracking), gaitflow's is
+predict_2d_chain's (torque-driven then muscle-driven tracking of coordinates and GRF), so tracking
+objectives are not comparable; the prediction costs are the same function. Moco solves to IPOPT
+tol 1e-4 (its example's setting), gaitflow to 1e-6. Moco evaluates GeometryPath lengths, gaitflow
+its polynomial surrogates (fit error < 1 mm).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from gaitflow.io import read_storage
+from gaitflow.ocp.problems import predict_2d_chain
+
+ROOT = Path(__file__).resolve().parents[2]
+DATA = ROOT / "data/opensim_moco_2d_walking"
+OUT = ROOT / "results/benchmarks"
+
+
+def run_moco(problem: str, n_intervals: int, workdir: Path, timeout: float, guess: Path | None = None) -> dict:
+    """One Moco problem in a child process; a timeout or crash is a record with that status."""
+    cmd = [sys.executable, "-m", "tests.benchmarks.moco_2d_walking", problem, str(n_intervals), str(workdir)]
+    if guess is not None:
+        cmd.append(str(guess))
+    start = time.perf_counter()
+    log = workdir / f"moco_{problem}.log"
+    with log.open("w") as fh:
+        try:
+            proc = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return {"problem": problem, "tool": "moco", "n_intervals": n_intervals, "wall_s": time.perf_counter() - start,
+                    "iterations": None, "objective": None, "status": f"timeout after {timeout:.0f} s"}
+    record_path = workdir / f"moco_{problem}.json"
+    if proc.returncode != 0 or not record_path.exists():
+        return {"problem": problem, "tool": "moco", "n_intervals": n_intervals, "wall_s": time.perf_counter() - start,
+                "iterations": None, "objective": None, "status": f"crashed (exit {proc.returncode}, see {log})"}
+    return json.loads(record_path.read_text())
+
+
+def moco_trajectories(path: Path) -> dict[str, np.ndarray]:
+    """Coordinates of a Moco solution .sto by OpenSim coordinate name (rad, m)."""
+    table = read_storage(path).data
+    out = {"time": table["time"].to_numpy()}
+    for col in table.columns:
+        if col.endswith("/value") and col.startswith("/jointset/"):
+            out[col.split("/")[-2]] = table[col].to_numpy()
+    return out
+
+
+def moco_grf(path: Path) -> dict[str, np.ndarray]:
+    """Per-foot ground reactions of createExternalLoadsTableForGait (ground_force_r_vx ...) (N)."""
+    table = read_storage(path).data
+    out = {"time": table["time"].to_numpy()}
+    for side in ("r", "l"):
+        for axis in ("x", "y"):
+            col = next(c for c in table.columns if c.endswith(f"force_{side}_v{axis}"))
+            out[f"grf_{side}.f{axis}"] = table[col].to_numpy()
+    return out
+
+
+def compare(gait_table, moco_q: dict, moco_f: dict, coordinates: list[str], weight: float) -> dict:  # noqa: ANN001
+    """RMS difference of the two predicted gaits on a common grid (deg or m; body weights)."""
+    t_end = min(float(gait_table["time"].iloc[-1]), float(moco_q["time"][-1]))
+    grid = np.linspace(0.0, t_end, 101)
+    ours_t = gait_table["time"].to_numpy()
+    coords = {}
+    for c in coordinates:
+        if c not in moco_q:
+            continue
+        diff = np.interp(grid, ours_t, gait_table[c].to_numpy()) - np.interp(grid, moco_q["time"], moco_q[c])
+        rms = float(np.sqrt(np.mean(diff**2)))
+        coords[c] = rms if c in ("pelvis_tx", "pelvis_ty") else float(np.degrees(rms))
+    forces = {}
+    for col in ("grf_r.fx", "grf_r.fy", "grf_l.fx", "grf_l.fy"):
+        diff = np.interp(grid, ours_t, gait_table[col].to_numpy()) - np.interp(grid, moco_f["time"], moco_f[col])
+        forces[col] = float(np.sqrt(np.mean(diff**2)) / weight)
+    return {"coordinates_rms_deg_or_m": coords, "grf_rms_body_weights": forces}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--n-intervals", type=int, default=25)
+    parser.add_argument("--moco-timeout", type=float, default=5400.0, help="per Moco problem (s)")
+    args = parser.parse_args()
+    n = args.n_intervals
+    OUT.mkdir(parents=True, exist_ok=True)
+    workdir = OUT / "moco"
+    workdir.mkdir(exist_ok=True)
+
+    start = time.perf_counter()
+    chain = predict_2d_chain(DATA / "2D_gait.osim", DATA / "referenceCoordinates.sto", DATA / "referenceGRF.sto",
+                             DATA / "referenceGRF.xml", n_intervals=n)
+    t = chain.timings
+    track_wall = t["surrogates_s"] + t["torque_track_s"] + t["muscle_track_build_s"] + \
+        chain.track_solution.report.wall_time_s
+    predict_wall = t["predict_build_s"] + chain.predict_solution.report.wall_time_s
+    print(f"gaitflow chain: {time.perf_counter() - start:.1f} s", flush=True)
+    ours = [
+        {"problem": "track", "tool": "gaitflow", "n_intervals": n, "wall_s": track_wall,
+         "solve_s": chain.track_solution.report.wall_time_s, "iterations": chain.track_solution.report.iterations,
+         "objective": chain.track_solution.report.objective, "status": chain.track_solution.report.status,
+         "note": "surrogate fit + torque-driven track + muscle-driven track (build and solve)"},
+        {"problem": "predict", "tool": "gaitflow", "n_intervals": n, "wall_s": predict_wall,
+         "solve_s": chain.predict_solution.report.wall_time_s, "iterations": chain.predict_solution.report.iterations,
+         "objective": chain.predict_solution.report.objective, "status": chain.predict_solution.report.status,
+         "note": "build + solve, warm from the muscle-driven tracking"},
+    ]
+    moco_track = run_moco("track", n, workdir, args.moco_timeout)
+    print(moco_track, flush=True)
+    guess = workdir / "moco_track.sto"
+    moco_predict = run_moco("predict", n, workdir, args.moco_timeout, guess if guess.exists() else None)
+    print(moco_predict, flush=True)
+    for record, moco in zip(ours, (moco_track, moco_predict), strict=True):
+        record["speedup_vs_moco"] = moco["wall_s"] / record["wall_s"] if moco.get("iterations") is not None else None
+    records = [moco_track, ours[0], moco_predict, ours[1]]
+    (OUT / "moco_comparison.json").write_text(json.dumps(records, indent=1))
+    if (workdir / "moco_predict.sto").exists():
+        table = chain.predict.solution_table(chain.predict_solution)
+        weight = chain.model.total_mass * 9.80665
+        gait = compare(table, moco_trajectories(workdir / "moco_predict.sto"),
+                       moco_grf(workdir / "moco_predict_grf.sto"), chain.predict.coordinates, weight)
+        (OUT / "moco_comparison_gait.json").write_text(json.dumps(gait, indent=1))
+        print(json.dumps(gait, indent=1))
+    print(json.dumps(records, indent=1))
+
+
+if __name__ == "__main__":
+    main()
