@@ -1,0 +1,170 @@
+"""Bilevel inverse optimal control of force sharing (and max-bilevel).
+
+    w* = argmin_{w in simplex} L(w),  L(w) = sum_{cycles, frames} || f_data - f*(w) ||^2
+
+with f*(w) the solution of the direct problem (:class:`gaitflow.ioc.sharing.DirectSolver`, all
+frames in one solve). Max-bilevel maximises L instead (the worst retrievable objective).
+
+- Global phase: a regular grid on the K-simplex (:func:`simplex_grid`: all w = n / resolution
+  with integer n >= 0 summing to ``resolution``; C(resolution + K - 1, K - 1) points), each point
+  one warm-started direct solve, taken in batches of consecutive points.
+- Local phase from the ``n_starts`` best grid points: Gauss-Newton on the simplex for the
+  minimisation (the step solves min_v ||J v - (f_data - f*(w) + J w)||^2 over the simplex with
+  J = df*/dw from :meth:`DirectSolver.sensitivity`, then a backtracking line search on L);
+  projected gradient ascent (gradient -2 J^T (f_data - f*)) for max-bilevel.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from gaitflow.ioc.inverse_kkt import simplex_lstsq
+from gaitflow.ioc.sharing import DirectSolution, DirectSolver
+
+__all__ = ["simplex_grid", "project_simplex", "BilevelResult", "bilevel", "outer_loss"]
+
+
+def simplex_grid(k: int, resolution: int) -> np.ndarray:
+    """All points of the K-simplex with coordinates in {0, 1/resolution, ..., 1} (stars and bars),
+    shape (C(resolution + k - 1, k - 1), k), vertices first."""
+    if k < 1 or resolution < 1:
+        raise ValueError(f"simplex_grid needs k >= 1 and resolution >= 1, got {k}, {resolution}")
+    points = []
+    for bars in itertools.combinations(range(resolution + k - 1), k - 1):
+        edges = (-1, *bars, resolution + k - 1)
+        points.append([edges[i + 1] - edges[i] - 1 for i in range(k)])
+    grid = np.asarray(points, dtype=float) / resolution
+    assert len(grid) == math.comb(resolution + k - 1, k - 1)
+    order = np.argsort(-(grid.max(axis=1)), kind="stable")  # vertices first
+    return grid[order]
+
+
+def project_simplex(v: np.ndarray) -> np.ndarray:
+    """Euclidean projection onto the probability simplex (Held et al. 1974 / Duchi et al. 2008)."""
+    v = np.asarray(v, dtype=float)
+    u = np.sort(v)[::-1]
+    css = np.cumsum(u) - 1.0
+    rho = np.nonzero(u - css / np.arange(1, len(v) + 1) > 0)[0][-1]
+    return np.maximum(v - css[rho] / (rho + 1.0), 0.0)
+
+
+def outer_loss(reference: np.ndarray, sol: DirectSolution) -> float:
+    return float(np.sum((np.asarray(reference) - sol.forces) ** 2))
+
+
+@dataclass
+class BilevelResult:
+    weights: np.ndarray
+    loss: float
+    solution: DirectSolution
+    maximise: bool
+    grid: np.ndarray
+    grid_loss: np.ndarray
+    starts: list[dict[str, Any]] = field(default_factory=list)
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+def _local_min(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: DirectSolution, max_iter: int,
+               tol: float) -> tuple[np.ndarray, DirectSolution, float, int]:
+    loss = outer_loss(ref, sol)
+    it = 0
+    for it in range(1, max_iter + 1):
+        jac = solver.sensitivity(w, sol)
+        resid = (ref - sol.forces).ravel()
+        q, r = np.linalg.qr(jac)  # ||J v - c|| = ||R v - Q^T c|| + const: a K x K problem
+        v, _, _ = simplex_lstsq(r, q.T @ (resid + jac @ w), len(w))
+        d = v - w
+        if np.max(np.abs(d)) < tol:
+            break
+        step, accepted = 1.0, False
+        while step > 1e-6:
+            w_new = project_simplex(w + step * d)
+            sol_new = solver.solve(w_new, warm=sol)
+            loss_new = outer_loss(ref, sol_new)
+            if sol_new.success and loss_new <= loss:
+                accepted = True
+                break
+            step *= 0.5
+        if not accepted:
+            break
+        moved = np.max(np.abs(w_new - w))
+        w, sol, loss = w_new, sol_new, loss_new
+        if moved < tol:
+            break
+    return w, sol, loss, it
+
+
+def _local_max(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: DirectSolution, max_iter: int,
+               tol: float) -> tuple[np.ndarray, DirectSolution, float, int]:
+    loss = outer_loss(ref, sol)
+    it = 0
+    alpha = None
+    for it in range(1, max_iter + 1):
+        jac = solver.sensitivity(w, sol)
+        grad = -2.0 * jac.T @ (ref - sol.forces).ravel()
+        if alpha is None:
+            alpha = 0.5 / max(np.max(np.abs(grad)), 1e-30)
+        accepted = False
+        while alpha > 1e-12 / max(np.max(np.abs(grad)), 1e-30):
+            w_new = project_simplex(w + alpha * grad)
+            if np.max(np.abs(w_new - w)) < tol:
+                break
+            sol_new = solver.solve(w_new, warm=sol)
+            loss_new = outer_loss(ref, sol_new)
+            if sol_new.success and loss_new > loss:
+                accepted = True
+                break
+            alpha *= 0.5
+        if not accepted:
+            break
+        w, sol, loss = w_new, sol_new, loss_new
+        alpha *= 2.0
+    return w, sol, loss, it
+
+
+def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2, n_starts: int = 3,
+            max_iter: int = 30, tol: float = 1e-9, maximise: bool = False, batch_size: int = 50,
+            grid: np.ndarray | None = None) -> BilevelResult:
+    """Bilevel (or max-bilevel) weights for reference forces (n_t, n_m) of the solver's frames."""
+    ref = np.asarray(reference, dtype=float)
+    start_time = time.perf_counter()
+    grid = simplex_grid(solver.n_k, resolution) if grid is None else np.asarray(grid, dtype=float)
+    losses = np.full(len(grid), np.nan)
+    failed = 0
+    solutions: dict[int, DirectSolution] = {}
+    for b0 in range(0, len(grid), batch_size):
+        warm = None
+        for i in range(b0, min(b0 + batch_size, len(grid))):
+            sol = solver.solve(grid[i], warm=warm)
+            if sol.success:
+                losses[i] = outer_loss(ref, sol)
+                warm = sol
+            else:
+                failed += 1
+    sign = -1.0 if maximise else 1.0
+    ranked = [i for i in np.argsort(sign * losses) if np.isfinite(losses[i])][: max(1, n_starts)]
+    grid_time = time.perf_counter() - start_time
+    best: tuple[float, np.ndarray, DirectSolution] | None = None
+    starts = []
+    for i in ranked:
+        w0 = grid[i]
+        sol0 = solver.solve(w0)
+        local = _local_max if maximise else _local_min
+        w, sol, loss, iters = local(solver, ref, w0.copy(), sol0, max_iter, tol)
+        starts.append({"grid_index": int(i), "grid_weights": w0.tolist(), "grid_loss": float(losses[i]),
+                       "weights": w.tolist(), "loss": loss, "iterations": iters})
+        if best is None or sign * loss < sign * best[0]:
+            best = (loss, w, sol)
+    if best is None:
+        raise RuntimeError("bilevel: every grid solve failed")
+    report = {"grid_points": int(len(grid)), "grid_failed": failed, "grid_wall_time_s": grid_time,
+              "wall_time_s": time.perf_counter() - start_time, "resolution": resolution, "n_starts": len(ranked),
+              "status": best[2].status}
+    return BilevelResult(weights=best[1], loss=best[0], solution=best[2], maximise=maximise, grid=grid,
+                         grid_loss=losses, starts=starts, report=report)
