@@ -39,10 +39,21 @@ muscles:
 studies:
   tracking_formulations:
     enabled: true
+    window_s: 0.3             # quick preset: first 0.3 s of the gait cycle, 8 intervals
+    n_intervals: 8
+    max_iter: 500
   force_sharing:
     enabled: true
   adaptive_ioc:
     enabled: true
+    cohort: [p01, p02]        # quick preset: 2 of the 10 SYNTHETIC participants (full: all)
+    ioc:
+      max_iterations: 5       # quick preset: 5 updates (full: 100)
+    synthetic:
+      max_iterations: 5
+    ga:
+      population: 8           # quick preset: 8 x 1 generation (full: 40, run to convergence)
+      generations: 1
 
 solver:
   ipopt:

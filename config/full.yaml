@@ -8,7 +8,18 @@ muscles:
 studies:
   tracking_formulations:
     enabled: true
+    window_s: null            # the whole gait cycle
+    n_intervals: 50
+    max_iter: 3000
   force_sharing:
     enabled: true
   adaptive_ioc:
     enabled: true
+    cohort: null              # all ten SYNTHETIC participants of the sheet
+    ioc:
+      max_iterations: 100
+    synthetic:
+      max_iterations: 100
+    ga:
+      population: 40
+      generations: null       # run to pymoo's convergence (max_generations 100)

@@ -12,4 +12,6 @@ STAGE_VERSIONS: dict[str, int] = {
     "inverse_dynamics": 1,
     "muscle_geometry": 1,
     "collocation": 1,
+    "adaptive_ioc": 1,
+    "tracking_formulations": 1,
 }

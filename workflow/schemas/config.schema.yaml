@@ -138,7 +138,7 @@ properties:
     type: object
     additionalProperties: false
     default: {}
-    description: the engine's reference problems (rules track_2d, ...)
+    description: the engine's reference problems (rules track_2d, predict_2d, track_3d)
     properties:
       track_2d:
         type: object
@@ -156,6 +156,32 @@ properties:
               w_q: {type: number, minimum: 0, default: 10.0}
               w_grf: {type: number, minimum: 0, default: 1.0}
               w_effort: {type: number, minimum: 0, default: 0.1}
+      predict_2d:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: predictive muscle-driven half gait cycle of the 2D model (rule predict_2d)
+        properties:
+          n_intervals: {type: integer, minimum: 2, default: 14, description: "Hermite-Simpson intervals (15 nodes)"}
+      track_3d:
+        type: object
+        additionalProperties: false
+        default: {}
+        description: torque-driven full-body tracking of the Rajagopal walk (rule track_3d)
+        properties:
+          n_intervals: {type: integer, minimum: 2, default: 10}
+          start_s: {type: number, minimum: 0, default: 0.5, description: "window start in the trial (s)"}
+          duration_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: "window length (s)"}
+          residual_force_n: {type: number, exclusiveMinimum: 0, default: 10.0, description: "|pelvis residual force| bound (N)"}
+          residual_moment_nm: {type: number, exclusiveMinimum: 0, default: 5.0, description: "|pelvis residual moment| bound (N m)"}
+          weights:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              w_q: {type: number, minimum: 0, default: 10.0}
+              w_grf: {type: number, minimum: 0, default: 1.0}
+              w_effort: {type: number, minimum: 0, default: 0.01}
   studies:
     type: object
     additionalProperties: false
@@ -166,6 +192,122 @@ properties:
         default: {}
         properties:
           enabled: {type: boolean, default: true}
+          cycle_side: {enum: [r, l], default: r, description: "the gait cycle analysed: heel strike to heel strike of this foot"}
+          window_s: {type: ["number", "null"], exclusiveMinimum: 0, default: null, description: "analyse only the first window_s of the cycle (null = whole cycle)"}
+          n_intervals: {type: integer, minimum: 2, default: 50}
+          scheme: {enum: [trapezoidal, hermite-simpson], default: hermite-simpson}
+          max_iter: {type: integer, minimum: 1, default: 1000}
+          locked:
+            type: array
+            items: {type: string}
+            default: [pro_sup_r, pro_sup_l, wrist_flex_r, wrist_flex_l, wrist_dev_r, wrist_dev_l, subtalar_angle_r, subtalar_angle_l, mtp_angle_r, mtp_angle_l]
+            description: coordinates locked at their defaults (27-DoF model); those the model lacks are ignored
+          error_bounds:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              length_m: {type: number, exclusiveMinimum: 0, default: 0.01}
+              angle_deg: {type: number, exclusiveMinimum: 0, default: 5.0}
+          full_tolerance:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              force_n: {type: number, exclusiveMinimum: 0, default: 0.1}
+              moment_nm: {type: number, exclusiveMinimum: 0, default: 0.01}
+          scaling:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              mass: {type: number, exclusiveMinimum: 0, default: 0.25}
+              length: {type: number, exclusiveMinimum: 0, default: 2.0}
+              angle: {type: number, exclusiveMinimum: 0, default: 1.0}
+              time: {type: number, exclusiveMinimum: 0, default: 10.0}
+          weights:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              tracking: {type: number, minimum: 0, default: 1.0}
+              reactions: {type: number, minimum: 0, default: 1.0}
+              smoothing: {type: number, minimum: 0, default: 1.0}
+          reaction_bounds:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              force_n: {type: number, exclusiveMinimum: 0, default: 3000.0}
+              moment_nm: {type: number, exclusiveMinimum: 0, default: 1000.0}
+          guesses:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              seed: {type: integer, minimum: 0, default: 0}
+              every: {type: integer, minimum: 1, default: 10}
+              random_nodes: {type: array, items: {type: integer, minimum: 2}, minItems: 2, maxItems: 2, default: [10, 100]}
+              amplitudes:
+                type: object
+                additionalProperties: false
+                default: {}
+                properties:
+                  angle_deg: {type: number, minimum: 0, default: 20.0}
+                  length_m: {type: number, minimum: 0, default: 0.05}
+                  angular_velocity_rad_s: {type: number, minimum: 0, default: 5.0}
+                  velocity_m_s: {type: number, minimum: 0, default: 0.5}
+                  normal_force_n: {type: number, minimum: 0, default: 500.0}
+                  shear_force_n: {type: number, minimum: 0, default: 100.0}
+                  moment_nm: {type: number, minimum: 0, default: 50.0}
+          same_solution_tol: {type: number, exclusiveMinimum: 0, default: 1.0e-3, description: "max |q_i - q_j| (rad, m) for two guesses to count as the same solution"}
+          orthoses:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              enabled: {type: boolean, default: false, description: "weld the orthosis segments on for the shipped trial"}
+              segments:
+                type: array
+                default:
+                  - {body: femur_r, mass_kg: 0.9, com_m: [0.0, -0.2, 0.0], inertia_kgm2: [0.01, 0.001, 0.01, 0, 0, 0]}
+                  - {body: tibia_r, mass_kg: 0.7, com_m: [0.0, -0.2, 0.0], inertia_kgm2: [0.006, 0.0006, 0.006, 0, 0, 0]}
+                  - {body: calcn_r, mass_kg: 0.3, com_m: [0.08, 0.02, 0.0], inertia_kgm2: [0.0003, 0.0008, 0.0008, 0, 0, 0]}
+                  - {body: femur_l, mass_kg: 0.9, com_m: [0.0, -0.2, 0.0], inertia_kgm2: [0.01, 0.001, 0.01, 0, 0, 0]}
+                  - {body: tibia_l, mass_kg: 0.7, com_m: [0.0, -0.2, 0.0], inertia_kgm2: [0.006, 0.0006, 0.006, 0, 0, 0]}
+                  - {body: calcn_l, mass_kg: 0.3, com_m: [0.08, 0.02, 0.0], inertia_kgm2: [0.0003, 0.0008, 0.0008, 0, 0, 0]}
+                items:
+                  type: object
+                  additionalProperties: false
+                  required: [body, mass_kg, com_m, inertia_kgm2]
+                  properties:
+                    body: {type: string}
+                    mass_kg: {type: number, minimum: 0}
+                    com_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3}
+                    inertia_kgm2: {type: array, items: {type: number}, minItems: 6, maxItems: 6}
+          crutches:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              enabled: {type: boolean, default: false, description: "weld forearm crutches on for the shipped trial (its data has no crutch forces)"}
+              parent: {type: string, default: "radius_{side}"}
+              mass_kg: {type: number, minimum: 0, default: 0.6}
+              length_m: {type: number, exclusiveMinimum: 0, default: 0.85, description: handle to tip}
+              translation_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.0, -0.24, 0.0]}
+              rotation_deg: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.0, 0.0, 15.0]}
+          crutch_trial:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              enabled: {type: boolean, default: true}
+              name: {type: string, default: synthetic_crutch}
+              source: {type: string, default: rajagopal_walk, description: "subject whose trial is re-simulated with crutches and orthoses"}
+              formulation: {type: string, default: D1}
+              body_weight_fraction: {type: number, minimum: 0, maximum: 1, default: 0.1, description: "crutch load during the opposite leg's swing"}
+              ramp_s: {type: number, exclusiveMinimum: 0, default: 0.05}
+              rate_hz: {type: number, exclusiveMinimum: 0, default: 100.0}
       force_sharing:
         type: object
         default: {}
@@ -176,6 +318,83 @@ properties:
         default: {}
         properties:
           enabled: {type: boolean, default: true}
+          n_intervals: {type: integer, minimum: 2, default: 14, description: "mesh intervals (15 nodes)"}
+          cohort:
+            description: "synthetic participants (sheet ids) run by IOC and GA; null = every synthetic adaptive_ioc subject"
+            type: [array, "null"]
+            items: {type: string}
+            default: null
+          measured: {type: boolean, default: true, description: "IOC of the measured gait (Moco 2D reference of subject01)"}
+          surrogates:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              samples: {type: integer, minimum: 20, default: 300}
+              order: {type: integer, minimum: 1, default: 4}
+          tracking:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              w_k: {type: number, minimum: 0, default: 0.01, description: "kinematics tracking weight (rad^2, m^2)"}
+              w_f: {type: number, minimum: 0, default: 0.005, description: "GRF tracking weight (N^2)"}
+          ioc:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              initial_weights: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 4, maxItems: 4, default: [1.0, 1.0, 1.0, 1.0]}
+              eta: {type: number, exclusiveMinimum: 0, default: 1.0}
+              momentum: {type: number, minimum: 0, maximum: 1, default: 0.5}
+              clip: {type: [number, "null"], exclusiveMinimum: 0, default: 1.0, description: "max norm of C' - C_ref"}
+              lower_fraction: {type: number, exclusiveMinimum: 0, default: 0.1}
+              patience: {type: integer, minimum: 1, default: 5}
+              max_iterations: {type: integer, minimum: 0, default: 100}
+              tolerance: {type: number, minimum: 0, default: 1.0e-4}
+              max_failures: {type: integer, minimum: 1, default: 3}
+          synthetic:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              participant: {type: string, default: p01, description: "whose scaled model the known-weight problem uses"}
+              speed_m_s: {type: number, exclusiveMinimum: 0, default: 1.2}
+              stride_frequency_hz: {type: number, exclusiveMinimum: 0, default: 1.0}
+              true_weights: {type: array, items: {type: number, minimum: 0}, minItems: 4, maxItems: 4, default: [0.5, 0.5, 0.5, 0.5]}
+              max_iterations: {type: integer, minimum: 0, default: 100}
+              initial_weights:
+                type: object
+                additionalProperties: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 4, maxItems: 4}
+                default: {smaller: [0.1, 0.1, 0.1, 0.1], larger: [2.0, 2.0, 2.0, 2.0], mixed: [0.1, 2.0, 0.1, 2.0]}
+          ga:
+            type: object
+            additionalProperties: false
+            default: {}
+            properties:
+              population: {type: integer, minimum: 2, default: 40}
+              generations: {type: [integer, "null"], minimum: 1, default: null, description: "cap; null = run to convergence"}
+              max_generations: {type: integer, minimum: 1, default: 100}
+              ftol: {type: number, exclusiveMinimum: 0, default: 1.0e-4}
+              period: {type: integer, minimum: 1, default: 10}
+              lower: {type: number, minimum: 0, default: 0.0}
+              upper: {type: number, exclusiveMinimum: 0, default: 4.0}
+              seed: {type: integer, default: 0}
+          true_weights:
+            description: "weights the study reported per participant (w1..w4): they generate the synthetic references"
+            type: object
+            additionalProperties: {type: array, items: {type: number, minimum: 0}, minItems: 4, maxItems: 4}
+            default:
+              p01: [0.112, 0.241, 1.634, 0.589]
+              p02: [0.010, 0.329, 1.638, 0.606]
+              p03: [0.521, 0.142, 1.466, 0.088]
+              p04: [0.001, 0.514, 0.757, 0.202]
+              p05: [0.027, 0.787, 1.180, 0.330]
+              p06: [0.714, 0.584, 0.717, 0.445]
+              p07: [0.788, 0.845, 1.116, 0.226]
+              p08: [0.988, 1.077, 0.958, 0.324]
+              p09: [0.001, 1.045, 1.833, 0.160]
+              p10: [0.010, 0.488, 0.452, 0.404]
   solver:
     type: object
     default: {}

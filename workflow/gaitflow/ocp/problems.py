@@ -177,7 +177,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                   *, mode: str = "track", n_intervals: int = 25, scheme: str = "hermite-simpson",
                   final_time: float = 0.47008941, lumbar_optimal_torque: float = 150.0,
                   reserve_optimal_torque: float = 10.0, bounds: Mapping[str, tuple[float, float]] | None = None,
-                  ipopt: Mapping[str, Any] | None = None) -> GaitProblem2D:
+                  ipopt: Mapping[str, Any] | None = None, terms=None) -> GaitProblem2D:  # noqa: ANN001
     """Muscle-driven 2D half gait cycle with symmetry (positions, speeds and activations mirrored
     between start and end except pelvis_tx), implicit skeletal dynamics with zero pelvis residuals,
     DeGroote-Fregly muscles (rigid tendon) on polynomial length surrogates, a lumbar torque
@@ -186,12 +186,19 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     mode "track": min w_q int |q - q_ref|^2 + w_grf int |(GRF - GRF_ref)/BW|^2
                       + w_e int mean(e^2) + w_r int |reserve controls|^2;
     mode "predict": min (1/d) int (10 mean(e^3) + 1e-2 |torque controls|^2) with the average
-                      speed parameter ``speed`` (d = pelvis_tx(T) - pelvis_tx(0) = speed T).
+                      speed parameter ``speed`` (d = pelvis_tx(T) - pelvis_tx(0) = speed T);
+    mode "ioc" (the adaptive-IOC study, one build for its three problems): the predict mode's cost
+                      times the parameter ``s_inner``, plus sum_i w_i terms_i(gait, x, u) (the NLP
+                      parameters w1..wK, ``terms`` a callable returning K integrands), plus tracking
+                      w_k |q - q_ref|^2 + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
+                      all divided by d, with the predict mode's average-speed constraint.
     """
     from gaitflow.muscles.degroote import rigid_tendon_force
 
-    if mode not in ("track", "predict"):
-        raise ValueError(f"mode must be 'track' or 'predict', got {mode!r}")
+    if mode not in ("track", "predict", "ioc"):
+        raise ValueError(f"mode must be 'track', 'predict' or 'ioc', got {mode!r}")
+    if (mode == "ioc") != (terms is not None):
+        raise ValueError("mode 'ioc' needs the cost terms callable ``terms`` (and only it takes one)")
     names = list(model.independent)
     leg = [c for c in names if not c.startswith("pelvis") and c != "lumbar"]
     torques = ["lumbar", *leg] if "lumbar" in names else leg
@@ -245,9 +252,28 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
             return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["e"]) / nm + w_r * ca.sumsqr(u["torque"])
 
         ocp.integral(cost)
-    else:
+    elif mode == "predict":
         speed = ocp.parameter("speed")
         ocp.integral(lambda x, u, t: (10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])) / (speed * final_time))
+    else:
+        speed = ocp.parameter("speed")
+        s_inner = ocp.parameter("s_inner")
+        w_k, w_f, w_u = (ocp.parameter(n) for n in ("w_k", "w_f", "w_u"))
+        q_ref = ocp.node_parameter("q_ref", nq)
+        grf_ref = ocp.node_parameter("grf_ref", 6)
+        n_terms = len(terms(gait, {"q": ca.SX.sym("q", nq), "qd": ca.SX.sym("qd", nq)},
+                            {"qdd": ca.SX.sym("qdd", nq), "e": ca.SX.sym("e", nm), "torque": ca.SX.sym("t", nt)}))
+        w_terms = [ocp.parameter(f"w{i + 1}") for i in range(n_terms)]
+
+        def ioc_cost(x: dict, u: dict, t: Any) -> Any:
+            inner = 10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])
+            weighted = sum((w * term for w, term in zip(w_terms, terms(gait, x, u), strict=True)), ca.SX(0))
+            q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+            effort = ca.sumsqr(u["e"]) + ca.sumsqr(u["torque"])
+            return (s_inner * inner + weighted + w_k * q_err + w_f * grf_err * weight ** 2 + w_u * effort) / (
+                speed * final_time)
+
+        ocp.integral(ioc_cost)
     perm, sign = mirror_permutation(names)
     mperm, _ = mirror_permutation(list(muscles.names))
     keep = [i for i, c in enumerate(names) if c not in _TRANSLATING]
@@ -260,7 +286,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         return ca.vertcat(q_end, qd_end, a_end, x0["q"][tx])
 
     ocp.endpoint_constraint(symmetry, 0.0, 0.0, name="symmetry")
-    if mode == "predict":
+    if mode in ("predict", "ioc"):
         ocp.endpoint_constraint(lambda x0, x1, tf: (x1["q"][tx] - x0["q"][tx]) / tf - speed, 0.0, 0.0, name="speed")
     ocp.build(ipopt=ipopt)
     grf_fn, feet = contact_forces(gait)

@@ -1,0 +1,52 @@
+"""The GA baseline (pymoo): every inner solve is counted, failures are recorded, bounds hold."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitflow.ioc.adaptive import InnerResult
+from gaitflow.ioc.genetic import Evaluation, gait_fitness, run_genetic
+
+TRUE = np.array([0.5, 1.0, 1.5, 2.0])
+
+
+def test_ga_counts_every_solve_and_improves() -> None:
+    calls = []
+
+    def evaluate(w: np.ndarray) -> Evaluation:
+        calls.append(w.copy())
+        return Evaluation(float(np.sum((w - TRUE) ** 2)), 1, "Solve_Succeeded", {})
+
+    res = run_genetic(evaluate, population=12, generations=4, seed=1)
+    assert res.solves == len(calls) == len(res.log) == 12 * 4
+    assert res.generations == 4
+    assert list(res.log["solves"]) == list(range(1, len(calls) + 1))
+    w = res.log[["w1", "w2", "w3", "w4"]].to_numpy()
+    assert (w >= 0).all() and (w <= 4).all()  # uniform in [0, 4]
+    first_gen = res.log["fitness"].iloc[:12].min()
+    assert res.fitness <= first_gen
+    assert res.fitness == pytest.approx(float(np.sum((res.weights - TRUE) ** 2)))
+
+
+def test_gait_fitness_retries_counts_and_records_failures() -> None:
+    seen = []
+
+    def predict(w: np.ndarray, warm: bool) -> InnerResult:
+        seen.append(warm)
+        # w1 <= 2: fine; 2 < w1 <= 3: the warm attempt fails, the cold retry works; w1 > 3: both fail
+        ok = True if w[0] <= 2.0 else (not warm) if w[0] <= 3.0 else False
+        return InnerResult(w, np.zeros(4), ok, "Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded", 10, 0.1, 1.0)
+
+    fitness = gait_fitness(predict, lambda sol: {"rmse_sum": float(sol[0])}, failed_fitness=1e3)
+    good = fitness(np.array([1.0, 0, 0, 0]))
+    assert (good.fitness, good.solves, good.status) == (1.0, 1, "Solve_Succeeded")
+    retried = fitness(np.array([2.5, 0, 0, 0]))
+    assert retried.fitness == 2.5 and retried.solves == 2
+    failed = fitness(np.array([3.5, 0, 0, 0]))
+    assert failed.fitness == 1e3 and failed.solves == 2 and failed.status == "Maximum_Iterations_Exceeded"
+    assert seen == [True, True, False, True, False]
+    res = run_genetic(fitness, population=10, generations=2, seed=0)
+    assert res.solves == int(sum(1 + (w > 2.0) for w in res.log["w1"]))
+    assert res.solves == res.log["solves"].iloc[-1]
+    assert (res.log.loc[res.log["w1"] > 3.0, "fitness"] == 1e3).all()

@@ -1,0 +1,188 @@
+"""Adaptive Reference Inverse Optimal Control (Weng, Hashemi and Arami 2022).
+
+Each iteration solves (a) the adaptive-reference problem J^_t(w) = J_inner(w) + tracking of the
+reference, cost vector C^_ref, and (b) the prediction J_inner(w), cost vector C', both warm from
+the previous iteration's solutions, then updates the weights
+
+    g = clip(C' - C^_ref),  v <- mu v + eta g,  w <- max(w + v, lb)
+
+(:class:`WeightUpdate`): gradient clipping by norm, momentum mu, and a per-weight lower bound that
+starts at ``lower_fraction`` (1/10) of the initial weights and is halved when the weight has sat
+at its bound for more than ``patience`` (5) consecutive iterations. If the prediction has more of
+a cost term than the reference, that term's weight grows. Stops after ``max_iterations`` updates
+or when |w_new - w| / max(|w|, 1e-12) < ``tolerance`` (infinity norm).
+
+The inner problems are an :class:`InnerProblem` (the walking problem in
+:mod:`gaitflow.ioc.walking`, or a toy in the tests). A failed inner solve is recorded (status,
+iterations, time) and retried once cold from the last good solution's trajectories; if that fails
+too the update is skipped (the weights stay) rather than computed from a failed solution, and
+``max_failures`` consecutive failed iterations stop the run with status ``inner_failed``.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["AdaptiveIOCResult", "InnerProblem", "InnerResult", "WeightUpdate", "run_adaptive_ioc"]
+
+log = logging.getLogger("gaitflow.ioc.adaptive")
+
+
+@dataclass
+class InnerResult:
+    """One inner solve: its solution (opaque), cost vector and solver report."""
+
+    solution: Any
+    cost_vector: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    wall_time_s: float
+    objective: float
+
+
+class InnerProblem(Protocol):
+    def predict(self, weights: np.ndarray, start: Any, warm: bool) -> InnerResult:
+        """J_inner(w), from ``start`` (warm primal-dual if ``warm``, else as an initial guess)."""
+
+    def adaptive_reference(self, weights: np.ndarray, start: Any, warm: bool) -> InnerResult:
+        """J^_t(w) (inner cost + tracking of the reference), from ``start``."""
+
+
+@dataclass
+class WeightUpdate:
+    """w <- max(w + v, lb), v <- mu v + eta clip(C' - C^_ref); the lower-bound schedule."""
+
+    initial: np.ndarray
+    eta: float = 1.0
+    momentum: float = 0.5
+    clip: float | None = 1.0
+    lower_fraction: float = 0.1
+    patience: int = 5
+    velocity: np.ndarray = field(init=False)
+    lower: np.ndarray = field(init=False)
+    at_bound: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.initial = np.asarray(self.initial, dtype=float)
+        self.velocity = np.zeros_like(self.initial)
+        self.lower = self.lower_fraction * self.initial
+        self.at_bound = np.zeros(self.initial.size, dtype=int)
+
+    def gradient(self, c_pred: np.ndarray, c_ref: np.ndarray) -> np.ndarray:
+        g = np.asarray(c_pred, dtype=float) - np.asarray(c_ref, dtype=float)
+        norm = float(np.linalg.norm(g))
+        if self.clip is not None and norm > self.clip:
+            g = g * (self.clip / norm)
+        return g
+
+    def step(self, weights: np.ndarray, c_pred: np.ndarray, c_ref: np.ndarray) -> np.ndarray:
+        """The next weights; updates the momentum and the lower-bound counters."""
+        self.velocity = self.momentum * self.velocity + self.eta * self.gradient(c_pred, c_ref)
+        new = np.asarray(weights, dtype=float) + self.velocity
+        hit = new <= self.lower
+        new = np.where(hit, self.lower, new)
+        self.at_bound = np.where(hit, self.at_bound + 1, 0)
+        relax = self.at_bound > self.patience
+        if relax.any():
+            self.lower = np.where(relax, self.lower / 2, self.lower)
+            self.at_bound = np.where(relax, 0, self.at_bound)
+        self.velocity = np.where(hit, 0.0, self.velocity)  # no momentum into the bound
+        return new
+
+
+@dataclass
+class AdaptiveIOCResult:
+    weights: np.ndarray
+    log: pd.DataFrame  # one row per iteration (0 = initial weights)
+    prediction: Any  # last good prediction
+    reference: Any  # last good adaptive-reference solution
+    status: str  # "max_iterations", "converged", "inner_failed"
+    solves: int
+    wall_time_s: float
+
+
+def _attempt(solve: Callable[[np.ndarray, Any, bool], InnerResult], weights: np.ndarray, last_good: Any,
+             records: list[dict[str, Any]], what: str) -> InnerResult:
+    """Warm from the last good solution; on failure, record it and retry cold from its trajectories."""
+    result = solve(weights, last_good, True)
+    records.append({"problem": what, "attempt": 1, "status": result.status, "iterations": result.iterations,
+                    "wall_time_s": result.wall_time_s})
+    if result.success:
+        return result
+    log.warning("%s solve failed (%s); retrying from the last good solution", what, result.status)
+    retry = solve(weights, last_good, False)
+    records.append({"problem": what, "attempt": 2, "status": retry.status, "iterations": retry.iterations,
+                    "wall_time_s": retry.wall_time_s})
+    return retry
+
+
+def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], start_prediction: Any,
+                     start_reference: Any, *, eta: float = 1.0, momentum: float = 0.5, clip: float | None = 1.0,
+                     lower_fraction: float = 0.1, patience: int = 5, max_iterations: int = 100,
+                     tolerance: float = 1e-4, max_failures: int = 3, true_weights: Sequence[float] | None = None,
+                     progress: Callable[[dict[str, Any]], None] | None = None) -> AdaptiveIOCResult:
+    """Run the adaptive-reference IOC from ``initial_weights``, warm from the given solutions."""
+    clock = time.perf_counter
+    begin = clock()
+    w = np.asarray(initial_weights, dtype=float)
+    k = w.size
+    rule = WeightUpdate(w, eta=eta, momentum=momentum, clip=clip, lower_fraction=lower_fraction, patience=patience)
+    truth = None if true_weights is None else np.asarray(true_weights, dtype=float)
+    rows: list[dict[str, Any]] = []
+    good_pred, good_ref = start_prediction, start_reference
+    solves, failures, status = 0, 0, "max_iterations"
+    for iteration in range(max_iterations + 1):
+        records: list[dict[str, Any]] = []
+        ref = _attempt(inner.adaptive_reference, w, good_ref, records, "adaptive_reference")
+        pred = _attempt(inner.predict, w, good_pred, records, "prediction")
+        solves += len(records)
+        ok = ref.success and pred.success
+        row: dict[str, Any] = {"iteration": iteration, **{f"w{i + 1}": float(w[i]) for i in range(k)}}
+        row.update({f"c_pred_{i + 1}": float(pred.cost_vector[i]) if pred.success else np.nan for i in range(k)})
+        row.update({f"c_ref_{i + 1}": float(ref.cost_vector[i]) if ref.success else np.nan for i in range(k)})
+        row.update({"objective_pred": pred.objective, "objective_ref": ref.objective,
+                    "status_pred": pred.status, "status_ref": ref.status,
+                    "iterations_pred": sum(r["iterations"] for r in records if r["problem"] == "prediction"),
+                    "iterations_ref": sum(r["iterations"] for r in records if r["problem"] == "adaptive_reference"),
+                    "time_pred_s": sum(r["wall_time_s"] for r in records if r["problem"] == "prediction"),
+                    "time_ref_s": sum(r["wall_time_s"] for r in records if r["problem"] == "adaptive_reference"),
+                    "retries": sum(r["attempt"] == 2 for r in records), "solves": solves,
+                    "status": "ok" if ok else "inner_failed"})
+        if truth is not None:
+            row["weight_error"] = float(np.linalg.norm(w - truth) / np.linalg.norm(truth))
+        if ok:
+            good_pred, good_ref = pred.solution, ref.solution
+            failures = 0
+        else:
+            failures += 1
+        row["elapsed_s"] = clock() - begin
+        rows.append(row)
+        if progress is not None:
+            progress(row)
+        if failures >= max_failures:
+            status = "inner_failed"
+            break
+        if iteration == max_iterations:
+            break
+        if ok:
+            new = rule.step(w, pred.cost_vector, ref.cost_vector)
+            change = float(np.max(np.abs(new - w) / np.maximum(np.abs(w), 1e-12)))
+            w = new
+            if change < tolerance:
+                status = "converged"
+                # log the final weights as their own row (no further solves)
+                rows.append({"iteration": iteration + 1, **{f"w{i + 1}": float(w[i]) for i in range(k)},
+                             "status": "converged", "solves": solves, "elapsed_s": clock() - begin,
+                             **({"weight_error": float(np.linalg.norm(w - truth) / np.linalg.norm(truth))}
+                                if truth is not None else {})})
+                break
+    table = pd.DataFrame(rows)
+    return AdaptiveIOCResult(w, table, good_pred, good_ref, status, solves, clock() - begin)

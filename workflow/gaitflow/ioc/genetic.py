@@ -1,0 +1,117 @@
+"""Genetic-algorithm baseline of the adaptive-IOC study: pymoo's single-objective GA over the
+four cost weights, sampled uniformly in [lower, upper] ([0, 4]); population 40 by default.
+
+Fitness of a weight vector = the sum of the RMSEs of hip, knee and ankle angles (rad) and GRF x, y
+(body weights) between the gait predicted with those weights and the reference
+(:func:`gaitflow.ioc.walking.signal_errors`, ``rmse_sum``). Every inner solve is counted (a
+failed solve is retried once cold from the base solution, and both count); a weight vector whose
+solves fail gets the fitness ``failed_fitness`` and its status is recorded.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+__all__ = ["GAResult", "run_genetic"]
+
+log = logging.getLogger("gaitflow.ioc.genetic")
+
+
+@dataclass
+class Evaluation:
+    """What a fitness call returns: fitness, number of inner solves, status and extra columns."""
+
+    fitness: float
+    solves: int
+    status: str
+    extra: dict[str, Any]
+    solution: Any = None
+
+
+@dataclass
+class GAResult:
+    weights: np.ndarray
+    fitness: float
+    log: pd.DataFrame  # one row per fitness evaluation
+    solves: int
+    generations: int
+    wall_time_s: float
+    best_solution: Any
+
+
+def run_genetic(evaluate: Callable[[np.ndarray], Evaluation], *, n_weights: int = 4, population: int = 40,
+                generations: int | None = None, lower: float = 0.0, upper: float = 4.0, seed: int = 0,
+                ftol: float = 1e-4, period: int = 10, max_generations: int = 200,
+                progress: Callable[[dict[str, Any]], None] | None = None) -> GAResult:
+    """Run pymoo's GA. ``generations`` caps the number of generations (the quick preset); None runs
+    to pymoo's default single-objective convergence (fitness change < ``ftol`` over ``period``
+    generations) within ``max_generations``."""
+    from pymoo.algorithms.soo.nonconvex.ga import GA
+    from pymoo.core.problem import ElementwiseProblem
+    from pymoo.optimize import minimize
+    from pymoo.termination import get_termination
+    from pymoo.termination.default import DefaultSingleObjectiveTermination
+
+    rows: list[dict[str, Any]] = []
+    best: dict[str, Any] = {"fitness": np.inf, "solution": None, "weights": None}
+    begin = time.perf_counter()
+    counter = {"solves": 0}
+
+    class WeightProblem(ElementwiseProblem):
+        def __init__(self) -> None:
+            super().__init__(n_var=n_weights, n_obj=1, xl=np.full(n_weights, lower), xu=np.full(n_weights, upper))
+
+        def _evaluate(self, x: np.ndarray, out: dict[str, Any], *args: Any, **kwargs: Any) -> None:
+            result = evaluate(np.asarray(x, dtype=float))
+            counter["solves"] += result.solves
+            row = {"evaluation": len(rows), **{f"w{i + 1}": float(v) for i, v in enumerate(x)},
+                   "fitness": result.fitness, "status": result.status, "solves": counter["solves"],
+                   "elapsed_s": time.perf_counter() - begin, **result.extra}
+            rows.append(row)
+            if result.fitness < best["fitness"]:
+                best.update(fitness=result.fitness, solution=result.solution, weights=np.asarray(x, dtype=float))
+            if progress is not None:
+                progress(row)
+            out["F"] = result.fitness
+
+    algorithm = GA(pop_size=population, eliminate_duplicates=True)
+    if generations is not None:
+        termination = get_termination("n_gen", int(generations))
+    else:
+        termination = DefaultSingleObjectiveTermination(ftol=ftol, period=period, n_max_gen=max_generations)
+    res = minimize(WeightProblem(), algorithm, termination, seed=seed, verbose=False)
+    generations_run = max(int(res.algorithm.n_gen or 1) - 1, 0)  # pymoo counts the next generation
+    table = pd.DataFrame(rows)
+    weights = best["weights"] if best["weights"] is not None else np.asarray(res.X, dtype=float)
+    return GAResult(weights, float(best["fitness"]), table, counter["solves"], generations_run,
+                    time.perf_counter() - begin, best["solution"])
+
+
+def gait_fitness(predict: Callable[[np.ndarray, bool], Any], errors: Callable[[Any], dict[str, float]],
+                 *, failed_fitness: float = 1e3) -> Callable[[np.ndarray], Evaluation]:
+    """A fitness function from ``predict(w, warm) -> InnerResult`` and ``errors(solution) -> dict``
+    with ``rmse_sum``: warm solve, retried cold once on failure; both solves counted."""
+
+    def evaluate(weights: np.ndarray) -> Evaluation:
+        solves = 1
+        result = predict(weights, True)
+        if not result.success:
+            solves += 1
+            result = predict(weights, False)
+        if not result.success:
+            return Evaluation(failed_fitness, solves, result.status, {"iterations": result.iterations})
+        err = errors(result.solution)
+        return Evaluation(err["rmse_sum"], solves, result.status, {**err, "iterations": result.iterations},
+                          result.solution)
+
+    return evaluate
+
+
+__all__ += ["Evaluation", "gait_fitness"]

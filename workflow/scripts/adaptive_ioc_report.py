@@ -1,0 +1,23 @@
+"""Rule adaptive_ioc_report: the adaptive-IOC study's tables and figures."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.report.adaptive_ioc import write_report  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        inp = snakemake.input
+        written = write_report(
+            synthetic=list(inp.synthetic), cohort_ioc=list(inp.cohort_ioc), cohort_ga=list(inp.cohort_ga),
+            cohort_references=list(inp.cohort_references), measured=list(inp.measured),
+            measured_references=list(inp.measured_references), anthropometrics=snakemake.params.anthropometrics,
+            weights_csv=snakemake.output.weights, out_dir=Path(snakemake.output.tables[0]).parent)
+        log.info("adaptive_ioc report: %s", ", ".join(str(p) for p in written))
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake

@@ -1,0 +1,33 @@
+"""Rule adaptive_ioc_run: adaptive-reference IOC of one participant and initialisation ->
+iteration log (Parquet, one row per iteration) and the final prediction."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ioc.walking import iteration_units, run_ioc, stage_units  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        p = snakemake.params
+
+        def progress(row: dict) -> None:
+            weights = " ".join(f"{row[f'w{i}']:.4f}" for i in range(1, 5))
+            err = f" error {row['weight_error']:.4f}" if "weight_error" in row else ""
+            log.info("iteration %d: w = [%s]%s, %s/%s, %d solves, %.1f s", row["iteration"], weights, err,
+                     row.get("status_ref"), row.get("status_pred"), row["solves"], row["elapsed_s"])
+
+        out = run_ioc(p.kind, dict(snakemake.input), p.subject, p.settings, p.initial_weights, p.max_iterations,
+                      p.true_weights, progress=progress)
+        out.metadata["stage_version"] = p.stage_version
+        write_parquet(snakemake.output.log, out.log, units=iteration_units(out.log), metadata=out.metadata)
+        write_parquet(snakemake.output.solution, out.table, units=stage_units(out.table), metadata=out.metadata)
+        log.info("IOC %s: %s, weights %s, %d solves, %.1f s", snakemake.wildcards.subject, out.metadata["ioc_status"],
+                 out.metadata["weights"], out.metadata["dc_solves"], out.metadata["wall_s"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
