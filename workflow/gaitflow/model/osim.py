@@ -250,6 +250,25 @@ class OsimModel:
             raise ModelError(f"bodies not connected to ground by joints: {orphans}")
         return order
 
+    def with_locked(self, names: Sequence[str], values: Mapping[str, float] | None = None) -> OsimModel:
+        """A copy with the independent coordinates ``names`` locked, held at ``values[name]`` (or their
+        default values): they leave ``independent`` and enter the map ``q_pin = f(q)`` as constants."""
+        values = dict(values or {})
+        unknown = [n for n in [*names, *values] if n not in self.coordinates]
+        if unknown:
+            raise ModelError(f"cannot lock coordinates the model does not have: {unknown}")
+        coupled = [n for n in names if self.coordinates[n].role == "dependent"
+                   or any(c.coupled_to == n for c in self.coordinates.values())]
+        if coupled:
+            raise ModelError(f"cannot lock coupled coordinates (or the drivers of couplers): {coupled}")
+        copy = OsimModel.from_dict(self.to_dict())
+        for n in names:
+            c = copy.coordinates[n]
+            c.role, c.locked = "locked", True
+            if n in values:
+                c.default_value = float(values[n])
+        return copy
+
     def default_q(self) -> np.ndarray:
         """Default values of the independent coordinates (rad, m)."""
         return np.array([self.coordinates[n].default_value for n in self.independent])

@@ -1,0 +1,29 @@
+"""Rule tracking_formulations_crutch_trial: a synthetic crutch-assisted trial (markers .trc, foot and
+crutch reactions .mot, ExternalLoads .xml) from a tracking simulation of the source trial with
+orthoses and crutches on, and its known coordinates."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import read_parquet, write_parquet  # noqa: E402
+from gaitflow.model.osim import load_model  # noqa: E402
+from gaitflow.ocp.crutches import make_crutch_trial  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        inp, params, out = snakemake.input, snakemake.params, snakemake.output
+        trial, trial_meta = read_parquet(inp.trial)
+        frames = {k: read_parquet(getattr(inp, k))[0] for k in ("events", "ik", "id", "residuals")}
+        result = make_crutch_trial(load_model(inp.model), trial, trial_meta, frames["events"], frames["ik"], frames["id"],
+                                   frames["residuals"], params.settings, params.solver, Path(out.markers).parent)
+        meta = dict(result.metadata, stage_version=params.stage_version,
+                    config={"studies": {"tracking_formulations": params.settings}, "solver": params.solver})
+        write_parquet(out.coordinates, result.coordinates, units=result.units, metadata=meta)
+        log.info("crutch trial: %s", result.metadata["solver"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake

@@ -1,0 +1,45 @@
+"""Rule tracking_formulations_solve: one formulation of one trial, built once, solved for both
+tolerances and the five initial guesses -> one Parquet per run (report + RMSEs in the metadata)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import read_parquet, write_parquet  # noqa: E402
+from gaitflow.model.osim import load_model  # noqa: E402
+from gaitflow.ocp import formulations as F  # noqa: E402
+from gaitflow.ocp.crutches import crutch_reference  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        inp, params = snakemake.input, snakemake.params
+        settings = params.settings
+        base = load_model(inp.model)
+        if params.crutch_trial:
+            coords, _ = read_parquet(inp.coordinates)
+            model, reference = crutch_reference(base, inp.markers, inp.grf, inp.loads, coords, settings)
+        else:
+            model = F.prepare_model(base, settings, crutches=settings["crutches"]["enabled"],
+                                    orthoses=settings["orthoses"]["enabled"])
+            trial, trial_meta = read_parquet(inp.trial)
+            events, _ = read_parquet(inp.events)
+            frames = {k: read_parquet(getattr(inp, k))[0] for k in ("ik", "id", "residuals")}
+            reference = F.subject_reference(model, trial, trial_meta, events, frames["ik"], frames["id"],
+                                            frames["residuals"], settings, source=str(inp.trial))
+        runs = F.run_formulation(model, reference, snakemake.wildcards.formulation, settings, params.solver,
+                                 trial=snakemake.wildcards.trial)
+        by_name = {run.name: run for run in runs}
+        for path in snakemake.output:
+            run = by_name[Path(path).stem]
+            meta = dict(run.metadata, stage_version=params.stage_version,
+                        config={"studies": {"tracking_formulations": settings}, "solver": params.solver})
+            write_parquet(path, run.table, units=run.units, metadata=meta)
+            rep = run.metadata["solver"]
+            log.info("%s: %s, %d iterations, %.2f s, |R|/eps max %.3f", run.name, rep["status"], rep["iterations"],
+                     rep["wall_time_s"], run.metadata["pelvis_residual_ratio_max"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake

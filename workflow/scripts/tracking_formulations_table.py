@@ -1,0 +1,31 @@
+"""Rule tracking_formulations_table: every run of one trial -> table_formulations.csv/.md, runs.csv
+and the figures."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import read_parquet  # noqa: E402
+from gaitflow.io.storage import atomic_path  # noqa: E402
+from gaitflow.report import tracking_formulations as report  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        out = snakemake.output
+        runs = {Path(p).stem: read_parquet(p) for p in snakemake.input.runs}
+        rows = report.run_rows(runs)
+        table = report.formulation_table(rows, runs, float(snakemake.params.settings["same_solution_tol"]))
+        for path, text in ((out.csv, table.to_csv(index=False)), (out.md, report.to_markdown(table)),
+                           (out.runs, rows.to_csv(index=False))):
+            with atomic_path(path) as tmp:
+                Path(tmp).write_text(text)
+        for kind in ("coordinates", "reactions", "torques"):
+            report.plot_versus_experiment(rows, runs, kind, getattr(out, kind))
+        report.plot_convergence(rows, out.convergence)
+        log.info("table:\n%s", report.to_markdown(table))
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
