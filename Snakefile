@@ -40,9 +40,18 @@ include: "rules/force_sharing.smk"
 include: "rules/report.smk"
 
 
+# Every subject's stages (preprocess, model, IK, ID, muscle geometry) of every study, without the
+# study-level solves: what the caching tests run once and then edit.
+rule subject_stages:
+    input:
+        [preprocess_targets(s) for s in ("tracking_formulations", "force_sharing", "adaptive_ioc")],
+        [kinematics_targets(s) for s in ("tracking_formulations", "force_sharing", "adaptive_ioc")],
+
+
 rule all:
     default_target: True
     input:
         rules.tracking_formulations.input,
         rules.force_sharing.input,
         rules.adaptive_ioc.input,
+        rules.engine_reference.input,

@@ -153,3 +153,63 @@ rule track_2d:
         runtime=30,
     script:
         "../workflow/scripts/track_2d.py"
+
+
+# The engine's predictive reference problem: muscle-driven symmetric half gait cycle of the 2D
+# model at the reference's average speed and duration (warm from the tracking chain).
+rule predict_2d:
+    input:
+        model="data/opensim_moco_2d_walking/2D_gait.osim",
+        coordinates="data/opensim_moco_2d_walking/referenceCoordinates.sto",
+        grf="data/opensim_moco_2d_walking/referenceGRF.sto",
+        loads="data/opensim_moco_2d_walking/referenceGRF.xml",
+    output:
+        solution="results/collocation/reference/predict_2d/solution.parquet",
+    params:
+        settings=lambda w: stage_config("collocation")["predict_2d"],
+        stage_version=STAGE_VERSIONS["collocation"],
+    log:
+        "logs/predict_2d/reference.log",
+    benchmark:
+        "benchmarks/predict_2d/reference.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=60,
+    script:
+        "../workflow/scripts/predict_2d.py"
+
+
+# The engine's full-body reference problem: torque-driven tracking of the Rajagopal walk
+# (contact spheres from the model's separate contact files, pelvis residuals bounded).
+rule track_3d:
+    input:
+        model="data/opensim_rajagopal_walk/subject_walk_scaled.osim",
+        geometry="data/opensim_rajagopal_walk/subject_walk_scaled_ContactGeometrySet.xml",
+        forces="data/opensim_rajagopal_walk/subject_walk_scaled_ContactForceSet.xml",
+        coordinates="data/opensim_rajagopal_walk/coordinates.sto",
+        grf="data/opensim_rajagopal_walk/grf_walk.mot",
+        loads="data/opensim_rajagopal_walk/grf_walk.xml",
+    output:
+        solution="results/collocation/reference/track_3d/solution.parquet",
+    params:
+        settings=lambda w: stage_config("collocation")["track_3d"],
+        stage_version=STAGE_VERSIONS["collocation"],
+    log:
+        "logs/track_3d/reference.log",
+    benchmark:
+        "benchmarks/track_3d/reference.tsv"
+    threads: 1
+    resources:
+        mem_mb=8000,
+        runtime=60,
+    script:
+        "../workflow/scripts/track_3d.py"
+
+
+# The engine's three reference problems (part of `all`).
+rule engine_reference:
+    input:
+        "results/collocation/reference/track_2d/solution.parquet",
+        "results/collocation/reference/predict_2d/solution.parquet",
+        "results/collocation/reference/track_3d/solution.parquet",

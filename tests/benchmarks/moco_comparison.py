@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import time
@@ -44,7 +45,9 @@ def run_moco(problem: str, n_intervals: int, workdir: Path, timeout: float, gues
     log = workdir / f"moco_{problem}.log"
     with log.open("w") as fh:
         try:
-            proc = subprocess.run(cmd, cwd=ROOT, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout)
+            # Moco writes side files into its working directory: run it in workdir
+            env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
+            proc = subprocess.run(cmd, cwd=workdir, env=env, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout)
         except subprocess.TimeoutExpired:
             return {"problem": problem, "tool": "moco", "n_intervals": n_intervals, "wall_s": time.perf_counter() - start,
                     "iterations": None, "objective": None, "status": f"timeout after {timeout:.0f} s"}

@@ -98,3 +98,24 @@ def test_warm_re_solve_after_a_speed_change(chain) -> None:
     tx = predict.coordinates.index("pelvis_tx")
     q = warm.states["q"]
     assert (q[tx, -1] - q[tx, 0]) / warm.final_time == pytest.approx(speed * 1.05, rel=1e-6)
+
+
+def test_gait_quality_measures(chain) -> None:
+    """gaitflow.ocp.quality against the measures computed by hand above: the trapezoidal mean of
+    the summed vertical GRF, support fractions from the 20 N threshold, and sliding below 0.1 m/s."""
+    from gaitflow.ocp.quality import gait_quality
+
+    model, _, _, _, predict, psol, _ = chain
+    table = predict.solution_table(psol)
+    quality = gait_quality(predict.gait, table)
+    total = (table["grf_r.fy"] + table["grf_l.fy"]).to_numpy()
+    t = table["time"].to_numpy()
+    by_hand = np.sum((total[1:] + total[:-1]) / 2 * np.diff(t)) / (t[-1] - t[0]) / (model.total_mass * 9.80665)
+    assert quality["mean_vertical_grf_bw"] == pytest.approx(by_hand, rel=1e-3)  # gravity norm vs 9.80665
+    assert quality["mean_vertical_grf_bw"] == pytest.approx(1.0, abs=0.1)
+    loaded = (table["grf_r.fy"] > 20.0).to_numpy(), (table["grf_l.fy"] > 20.0).to_numpy()
+    assert quality["double_support_fraction"] == pytest.approx(np.mean(loaded[0] & loaded[1]))
+    assert quality["double_support_fraction"] + quality["single_support_fraction"] + quality["flight_fraction"] \
+        == pytest.approx(1.0)
+    assert quality["single_support_fraction"] > 0 and quality["double_support_fraction"] > 0
+    assert quality["max_sliding_speed_m_s"] < 0.1

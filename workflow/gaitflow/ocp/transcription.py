@@ -424,6 +424,11 @@ class OCP:
         report = SolveReport(status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
                              iterations=int(stats.get("iter_count", -1)), wall_time_s=wall,
                              objective=float(out["f"]), max_constraint_violation=viol)
+        # where the time goes: CasADi's per-callback wall times (objective, constraints, their
+        # derivatives, Lagrangian Hessian); the rest of the wall time is IPOPT itself (MUMPS)
+        timing = {k: float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_") and isinstance(v, float | int)}
+        report.extra.update(timing)
+        report.extra["t_wall_ipopt_internal"] = max(0.0, wall - sum(timing.values()))
         sol = self._unpack(x, report)
         sol.raw = {"x": x, "lam_g": np.array(out["lam_g"]).ravel(), "lam_x": np.array(out["lam_x"]).ravel()}
         if extra_report is not None:

@@ -1,0 +1,22 @@
+"""Rule predict_2d: the engine's predictive 2D half gait cycle -> solution.parquet (report in metadata)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ocp.stages import run_predict_2d  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        inp = snakemake.input
+        out = run_predict_2d(inp.model, inp.coordinates, inp.grf, inp.loads, snakemake.params.settings)
+        write_parquet(snakemake.output.solution, out.table, units=out.units, metadata=out.metadata)
+        log.info("predict_2d: %s", out.metadata["solver"])
+        log.info("gait quality: %s", out.metadata["gait_quality"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake

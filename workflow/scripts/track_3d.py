@@ -1,0 +1,22 @@
+"""Rule track_3d: the engine's full-body tracking reference problem -> solution.parquet (report in metadata)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ocp.stages import run_track_3d  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        inp = snakemake.input
+        out = run_track_3d(inp.model, [inp.geometry, inp.forces], inp.coordinates, inp.grf, inp.loads,
+                           snakemake.params.settings)
+        write_parquet(snakemake.output.solution, out.table, units=out.units, metadata=out.metadata)
+        log.info("track_3d: %s", {k: v for k, v in out.metadata["solver"].items() if k != "coordinate_rms"})
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
