@@ -137,8 +137,11 @@ def predict(n_intervals: int, guess: str) -> tuple[osim.MocoSolution, float]:
     speed.set_desired_average_speed(reference_speed())
     speed.setMode("endpoint_constraint")
     problem.addGoal(speed)
-    muscles = [m.getAbsolutePathString() for m in model.getMuscles()]
-    torques = ["/forceset/lumbarAct", *[f"/forceset/reserve_{c}" for c in LEG]]
+    model.initSystem()
+    # the 2D model keeps its muscles in <components>, not the ForceSet: walk the component tree
+    muscles = [c.getAbsolutePathString() for c in model.getComponentsList() if "Muscle" in c.getConcreteClassName()]
+    torques = [c.getAbsolutePathString() for c in model.getComponentsList()
+               if c.getConcreteClassName() == "CoordinateActuator"]
     effort = osim.MocoControlGoal("excitation_effort", 10.0 / len(muscles))
     effort.setExponent(3)
     effort.setDivideByDisplacement(True)
@@ -150,14 +153,16 @@ def predict(n_intervals: int, guess: str) -> tuple[osim.MocoSolution, float]:
     for path in muscles:
         torque.setWeightForControl(path, 0.0)
     # lumbarAct: optimal force 1, control in N m (+-150); gaitflow normalises it by 150 N m
-    torque.setWeightForControl("/forceset/lumbarAct", 1.0 / 150.0**2)
+    lumbar = next(t for t in torques if t.endswith("lumbarAct"))
+    torque.setWeightForControl(lumbar, 1.0 / 150.0**2)
     problem.addGoal(effort)
     problem.addGoal(torque)
     problem.setTimeBounds(0.0, FINAL_TIME)
     set_bounds(problem)
     solver = study.initCasADiSolver()
     configure(solver, n_intervals)
-    solver.setGuessFile(guess)
+    if guess:
+        solver.setGuessFile(guess)
     solution = study.solve()
     return solution, time.perf_counter() - start
 
