@@ -225,11 +225,12 @@ def normalised(terms: Sequence[Term], scales: np.ndarray) -> list[Term]:
     return [t.scaled(float(s)) for t, s in zip(terms, scales)]
 
 
-def term_expression(term: Term, x: Any, f_min: np.ndarray, span: np.ndarray) -> tuple[Any, Any]:
+def term_expression(term: Term, x: Any, f_min: np.ndarray, span: np.ndarray, divide_by: Any = None) -> tuple[Any, Any]:
     """CasADi pieces of one term for all frames at once, in the scaled variable
     x = (f - f_min)/span (n_m x n_t SX/MX matrix; muscles down, frames across).
 
-    Returns (g, h): g = a f + b (n_m x n_t) and, for mean terms, h summed over muscles (1 x n_t)."""
+    Returns (g, h): g = a f + b (n_m x n_t) and, for mean terms, h summed over muscles (1 x n_t),
+    each h_i divided by ``divide_by`` (1 x n_t) first if given."""
     import casadi as ca
 
     a = term.a * span
@@ -242,4 +243,6 @@ def term_expression(term: Term, x: Any, f_min: np.ndarray, span: np.ndarray) -> 
         h = h + ca.DM(term.c2.T) * g**2
     if np.any(term.c3):
         h = h + ca.DM(term.c3.T) * g**3
+    if divide_by is not None:
+        h = h / ca.repmat(divide_by, h.shape[0], 1)
     return g, ca.sum1(h)

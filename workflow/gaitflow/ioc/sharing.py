@@ -5,8 +5,9 @@ separable and IPOPT's sparse factorisation costs about what one frame costs time
 variables, per frame t, are
 
 - ``x_t = (f_t - f_min,t) / (f_max,t - f_min,t)`` in [0, 1]^n (the forces, scaled);
-- ``r_kt`` for every mean term with root p > 1 (lifted: ``r_kt = sum_i h_kti``, so the Hessian
-  stays diagonal in x and the objective is ``w_k r_kt^(1/p)``);
+- ``rho_kt`` for every mean term with root p > 1: the epigraph ``sum_i h_kti / rho_kt^(p-1) <=
+  rho_kt`` (i.e. rho_kt >= phi_kt; the perspective form is convex for g >= 0 and keeps the
+  Hessian sparse: each h_i / rho^(p-1) couples one muscle with rho), objective ``w_k rho_kt``;
 - ``s_kt`` for every max term (epigraph: ``g_kti <= s_kt``, objective ``w_k s_kt``),
 
 with the torque constraints ``A_t (f_min,t + D_t x_t) = tau_t``. The weights w are an NLP
@@ -35,9 +36,12 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gaitflow.errors import DataError
-from gaitflow.ioc.objectives import FrameData, Term, term_expression
+from gaitflow.ioc.objectives import FrameData, Term
 
 __all__ = ["DirectSolver", "DirectSolution", "feasible_frames", "DEFAULT_IPOPT"]
+
+#: lower bound of the power-mean epigraph variables (normalised objectives are O(1)).
+RHO_MIN = 1e-9
 
 DEFAULT_IPOPT: dict[str, Any] = {"tol": 1e-10, "max_iter": 500, "linear_solver": "mumps", "print_level": 0,
                                  "mu_strategy": "adaptive"}
@@ -101,98 +105,151 @@ class DirectSolver:
         self.n_t, self.n_m, self.n_k = n_t, n_m, len(self.terms)
         span = data.f_max - data.f_min
         self.span = span
-        x = ca.SX.sym("x", n_m, n_t)
+        # per-frame data columns: the torque rows and every term's g = a' x + b' (x scaled)
+        cols: list[np.ndarray] = [(data.moment_arms * span[:, None, :]).reshape(n_t, n_j * n_m)]
+        layout: list[tuple[str, int]] = [("A", n_j * n_m)]
+        for term in self.terms:
+            cols += [term.a * span, term.a * data.f_min + term.b]
+            if term.kind == "mean":
+                cols += [term.c1, term.c2, term.c3]
+        params = np.hstack(cols)  # (n_t, n_p)
+        # one frame, symbolically (SX), then mapped over the frames (MX)
+        x = ca.SX.sym("x", n_m)
+        p = ca.SX.sym("p", params.shape[1])
         w = ca.SX.sym("w", self.n_k)
-        blocks_x: list[Any] = [ca.vec(x)]
-        g_parts: list[Any] = []
-        lbg: list[np.ndarray] = []
-        ubg: list[np.ndarray] = []
-        kinds: list[str] = []
-        # torque equalities: (A_t D_t) x_t = tau_t - A_t f_min,t  (n_j x n_t)
-        a_scaled = data.moment_arms * span[:, None, :]
-        rows = []
-        for j in range(n_j):
-            rows.append(ca.sum1(ca.DM(a_scaled[:, j, :].T) * x))
-        torque = ca.vertcat(*rows)
-        rhs = (data.torques - np.einsum("tjm,tm->tj", data.moment_arms, data.f_min)).T
-        g_parts.append(ca.vec(torque))
-        lbg.append(rhs.ravel(order="F"))
-        ubg.append(rhs.ravel(order="F"))
-        kinds += ["torque"] * (n_j * n_t)
+        at = 0
+
+        def take(n: int) -> Any:
+            nonlocal at
+            out = p[at: at + n]
+            at += n
+            return out
+
+        a_rows = ca.reshape(take(n_j * n_m), n_m, n_j).T  # row-major (n_j, n_m) block
+        extras: list[Any] = []
+        g_parts: list[Any] = [ca.mtimes(a_rows, x)]
+        lbg_f: list[np.ndarray] = [np.zeros(n_j)]  # rhs filled per frame below
+        ubg_f: list[np.ndarray] = [np.zeros(n_j)]
         phis: list[Any] = []
-        lb_extra: list[np.ndarray] = []
-        ub_extra: list[np.ndarray] = []
-        x0_extra: list[np.ndarray] = []
-        self._lifted: list[tuple[int, int]] = []  # (term, offset in z)
-        offset = n_m * n_t
-        mid = np.full((n_m, n_t), 0.5)
+        lbx_e: list[np.ndarray] = []
+        ubx_e: list[np.ndarray] = []
+        x0_e: list[np.ndarray] = []
+        self._extra_terms: list[int] = []
         for k, term in enumerate(self.terms):
-            gk, hk = term_expression(term, x, data.f_min, span)
+            a_k, b_k = take(n_m), take(n_m)
+            g = a_k * x + b_k
             if term.kind == "max":
-                s = ca.SX.sym(f"s{k}", 1, n_t)
-                blocks_x.append(ca.vec(s))
-                g_parts.append(ca.vec(gk - ca.repmat(s, n_m, 1)))
-                lbg.append(np.full(n_m * n_t, -np.inf))
-                ubg.append(np.zeros(n_m * n_t))
-                kinds += [f"max{k}"] * (n_m * n_t)
-                phis.append(ca.sum2(s))
+                sv = ca.SX.sym(f"s{k}")
+                extras.append(sv)
+                g_parts.append(g - sv)
+                lbg_f.append(np.full(n_m, -np.inf))
+                ubg_f.append(np.zeros(n_m))
+                phis.append(sv)
                 g_mid = term.a * (data.f_min + 0.5 * span) + term.b
-                lb_extra.append(np.full(n_t, -np.inf))
-                ub_extra.append(np.full(n_t, np.inf))
-                x0_extra.append(g_mid.max(axis=1) + 1e-3 * np.abs(g_mid).max())
-                self._lifted.append((k, offset))
-                offset += n_t
-            elif term.root == 1.0:
-                phis.append(ca.sum2(hk))
-            else:
-                r = ca.SX.sym(f"r{k}", 1, n_t)
-                blocks_x.append(ca.vec(r))
-                g_parts.append(ca.vec(r - hk))
-                lbg.append(np.zeros(n_t))
-                ubg.append(np.zeros(n_t))
-                kinds += [f"lift{k}"] * n_t
-                phis.append(ca.sum2(r ** (1.0 / term.root)))
-                lb_extra.append(np.zeros(n_t))
-                ub_extra.append(np.full(n_t, np.inf))
-                h_mid = ca.Function("h", [x], [hk])(mid).full().ravel()
-                x0_extra.append(np.maximum(h_mid, 1e-12))
-                self._lifted.append((k, offset))
-                offset += n_t
-        z = ca.vertcat(*blocks_x)
-        self.n_z = int(z.numel())
-        phi = ca.vertcat(*phis)
-        g = ca.vertcat(*g_parts)
-        self.kinds = np.asarray(kinds)
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        self.lbx = np.concatenate([np.zeros(n_m * n_t), *lb_extra])
-        self.ubx = np.concatenate([np.ones(n_m * n_t), *ub_extra])
-        self.x0 = np.concatenate([mid.ravel(order="F"), *x0_extra])
-        objective = ca.dot(w, phi)
+                lbx_e.append(np.full(n_t, -np.inf))
+                ubx_e.append(self._upper(term))
+                x0_e.append(g_mid.max(axis=1) + 1e-3 * np.abs(g_mid).max())
+                self._extra_terms.append(k)
+                continue
+            c1, c2, c3 = take(n_m), take(n_m), take(n_m)
+            h = c1 * g
+            if np.any(term.c2):
+                h = h + c2 * g**2
+            if np.any(term.c3):
+                h = h + c3 * g**3
+            if term.root == 1.0:
+                phis.append(ca.sum1(h))
+                continue
+            # epigraph of the power mean in perspective form (convex for g >= 0, rho > 0):
+            # sum_i h_i / rho^(p-1) <= rho  <=>  rho >= (sum_i h_i)^(1/p)
+            rho = ca.SX.sym(f"rho{k}")
+            extras.append(rho)
+            g_parts.append(ca.sum1(h) / rho ** (term.root - 1.0) - rho)
+            lbg_f.append(np.array([-np.inf]))
+            ubg_f.append(np.zeros(1))
+            phis.append(rho)
+            lbx_e.append(np.full(n_t, RHO_MIN))
+            ubx_e.append(self._upper(term))
+            x0_e.append(1.1 * np.maximum(term.values(data.f_min + 0.5 * span), RHO_MIN) + RHO_MIN)
+            self._extra_terms.append(k)
+        zf = ca.vertcat(x, *extras)
+        gf = ca.vertcat(*g_parts)
+        phif = ca.vertcat(*phis)
+        objf = ca.dot(w, phif)
+        self.n_zf, self.n_gf = int(zf.numel()), int(gf.numel())
+        self.n_z = self.n_zf * n_t
+        lam = ca.SX.sym("lam", self.n_gf)
+        frame = ca.Function("frame", [zf, w, p], [objf, gf])
+        self._f_phi = ca.Function("frame_phi", [zf, p], [phif]).map(n_t)
+        self._f_grad_phi = ca.Function("frame_grad_phi", [zf, p], [ca.jacobian(phif, zf)]).map(n_t)
+        self._f_jac_g = ca.Function("frame_jac_g", [zf, p], [ca.jacobian(gf, zf)]).map(n_t)
+        self._f_g = ca.Function("frame_g", [zf, p], [gf]).map(n_t)
+        self._f_hess = ca.Function("frame_lag_hessian", [zf, w, lam, p],
+                                   [ca.hessian(objf + ca.dot(lam, gf), zf)[0]]).map(n_t)
+        self._params = ca.DM(params.T)
+        # bounds, frame-major: z = (z_0, z_1, ...), z_t = (x_t, extras_t)
+        rhs = data.torques - np.einsum("tjm,tm->tj", data.moment_arms, data.f_min)
+        lbg_t = np.tile(np.concatenate(lbg_f), (n_t, 1))
+        ubg_t = np.tile(np.concatenate(ubg_f), (n_t, 1))
+        lbg_t[:, :n_j] = rhs
+        ubg_t[:, :n_j] = rhs
+        self.lbg, self.ubg = lbg_t.ravel(), ubg_t.ravel()
+        self.lbx = np.hstack([np.zeros((n_t, n_m)), *[v[:, None] for v in lbx_e]]).ravel()
+        self.ubx = np.hstack([np.ones((n_t, n_m)), *[v[:, None] for v in ubx_e]]).ravel()
+        self.x0 = np.hstack([np.full((n_t, n_m), 0.5), *[v[:, None] for v in x0_e]]).ravel()
+        zz = ca.MX.sym("z", self.n_z)
+        ww = ca.MX.sym("w", self.n_k)
+        obj_row, g_all = frame.map(n_t)(ca.reshape(zz, self.n_zf, n_t), ca.repmat(ww, 1, n_t), self._params)
         opts = {**DEFAULT_IPOPT, **dict(ipopt or {})}
-        opts.setdefault("print_level", 0)
-        self.solver = ca.nlpsol("force_sharing", "ipopt", {"x": z, "p": w, "f": objective, "g": g},
-                                {"ipopt": opts, "print_time": False, "error_on_fail": False})
-        lam = ca.SX.sym("lam", g.numel())
-        lagrangian = objective + ca.dot(lam, g)
-        self._hess = ca.Function("lag_hessian", [z, w, lam], [ca.hessian(lagrangian, z)[0]])
-        self._grad_phi = ca.Function("grad_phi", [z], [ca.jacobian(phi, z)])
-        self._jac_g = ca.Function("jac_g", [z], [ca.jacobian(g, z)])
-        self._phi = ca.Function("phi", [z], [phi])
-        self._g = ca.Function("g", [z], [g])
+        self.solver = ca.nlpsol("force_sharing", "ipopt", {"x": zz, "p": ww, "f": ca.sum2(obj_row),
+                                                           "g": ca.vec(g_all)},
+                                {"ipopt": opts, "print_time": False, "error_on_fail": False, "expand": True})
         self._last: DirectSolution | None = None
 
+    def _frames(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(z, dtype=float).reshape(self.n_t, self.n_zf).T
+
+    def _block_diag(self, mapped: Any, n_rows: int) -> sp.csr_matrix:
+        """Block-diagonal matrix from a mapped per-frame matrix output (n_rows x n_zf n_t)."""
+        m = sp.coo_matrix(mapped.sparse())
+        rows = (m.col // self.n_zf) * n_rows + m.row
+        return sp.csr_matrix((m.data, (rows, m.col)), shape=(n_rows * self.n_t, self.n_z))
+
+    def _g(self, z: np.ndarray) -> np.ndarray:
+        return np.asarray(self._f_g(self._frames(z), self._params)).T.ravel()
+
+    def _jac_g(self, z: np.ndarray) -> sp.csr_matrix:
+        return self._block_diag(self._f_jac_g(self._frames(z), self._params), self.n_gf)
+
+    def _grad_phi(self, z: np.ndarray) -> sp.csr_matrix:
+        """(K, n_z): row k = grad of Phi_k = sum over frames of phi_kt."""
+        return sp.csr_matrix(self._f_grad_phi(self._frames(z), self._params).sparse())
+
+    def _hess(self, z: np.ndarray, w: np.ndarray, lam_g: np.ndarray) -> sp.csr_matrix:
+        lam = np.asarray(lam_g, dtype=float).reshape(self.n_t, self.n_gf).T
+        return self._block_diag(self._f_hess(self._frames(z), np.tile(w[:, None], (1, self.n_t)), lam,
+                                             self._params), self.n_zf)
+
     # -- helpers ---------------------------------------------------------------------------
+    def _upper(self, term: Term) -> np.ndarray:
+        """An upper bound of an epigraph variable: the term's largest value over the force box
+        (every term grows with f on [f_min, f_max] except where g changes sign), with margin. It
+        keeps the epigraph variables of zero-weight terms from drifting."""
+        corners = [term.values(self.data.f_min), term.values(self.data.f_max)]
+        return 2.0 * np.maximum(np.abs(corners[0]), np.abs(corners[1])) + 1.0
+
     def forces_of(self, z: np.ndarray) -> np.ndarray:
-        x = np.asarray(z[: self.n_m * self.n_t]).reshape(self.n_t, self.n_m)
+        x = np.asarray(z, dtype=float).reshape(self.n_t, self.n_zf)[:, : self.n_m]
         return self.data.f_min + self.span * x
 
     def lift(self, forces: np.ndarray) -> np.ndarray:
-        """The variable vector z of given forces (lifted r and epigraph s at their values)."""
+        """The variable vector z of given forces (epigraph variables at their values)."""
         x = (np.asarray(forces, dtype=float) - self.data.f_min) / self.span
-        parts = [x.ravel()]
-        for k, _ in self._lifted:
-            parts.append(self.terms[k].inner(forces))
-        return np.concatenate(parts)
+        cols = [x]
+        for k in self._extra_terms:
+            term = self.terms[k]
+            cols.append((term.inner(forces) if term.kind == "max" else np.maximum(term.values(forces), RHO_MIN))[:, None])
+        return np.hstack(cols).ravel()
 
     # -- solve -----------------------------------------------------------------------------
     def solve(self, weights: Sequence[float], warm: DirectSolution | None = None) -> DirectSolution:
@@ -223,7 +280,7 @@ class DirectSolver:
     def active_constraints(self, sol: DirectSolution, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
         """(rows of g, entries of z) active at the solution: every equality; inequalities and
         bounds within ``tol`` of their bound with a non-zero multiplier."""
-        g = np.asarray(self._g(sol.z)).ravel()
+        g = self._g(sol.z)
         eq = self.lbg == self.ubg
         ineq_active = (~eq) & (g > self.ubg - tol) & (sol.lam_g > 1e-9)
         rows = np.flatnonzero(eq | ineq_active)
@@ -237,18 +294,18 @@ class DirectSolver:
         w = np.asarray(weights, dtype=float)
         w = w / w.sum()
         rows, bounds = self.active_constraints(sol)
-        h = sp.csc_matrix(self._hess(sol.z, w, sol.lam_g).sparse())
-        jac = sp.csr_matrix(self._jac_g(sol.z).sparse())[rows]
+        h = self._hess(sol.z, w, sol.lam_g).tocsc()
+        jac = self._jac_g(sol.z)[rows]
         eb = sp.csr_matrix((np.ones(len(bounds)), (np.arange(len(bounds)), bounds)), shape=(len(bounds), self.n_z))
         c = sp.vstack([jac, eb], format="csc")
         n_c = c.shape[0]
         kkt = sp.bmat([[h + regularisation * sp.identity(self.n_z), c.T], [c, -regularisation * sp.identity(n_c)]],
                       format="csc")
-        grad = sp.csr_matrix(self._grad_phi(sol.z).sparse()).T.toarray()  # n_z x K
+        grad = self._grad_phi(sol.z).T.toarray()  # n_z x K
         rhs = np.vstack([-grad, np.zeros((n_c, self.n_k))])
         dz = spla.splu(kkt).solve(rhs)[: self.n_z]
-        dx = dz[: self.n_m * self.n_t]  # frame-major: index t * n_m + i
-        return dx * self.span.ravel()[:, None]
+        dx = dz.reshape(self.n_t, self.n_zf, self.n_k)[:, : self.n_m, :].reshape(self.n_t * self.n_m, self.n_k)
+        return dx * self.span.ravel()[:, None]  # row t * n_m + i
 
     # -- inverse KKT pieces ----------------------------------------------------------------
     def stationarity_blocks(self, forces: np.ndarray, tol: float = 1e-6) -> dict[str, Any]:
@@ -258,17 +315,17 @@ class DirectSolver:
         f = np.clip(np.asarray(forces, dtype=float), self.data.f_min, self.data.f_max)
         z = self.lift(f)
         # epigraph variables sit exactly at their max: the argmax rows are active
-        g = np.asarray(self._g(z)).ravel()
+        g = self._g(z)
         eq = self.lbg == self.ubg
         scale = np.maximum(1.0, np.abs(g))
         active_ineq = (~eq) & (g > self.ubg - tol * scale)
-        jac = sp.csr_matrix(self._jac_g(z).sparse())
+        jac = self._jac_g(z)
         lower = np.flatnonzero(z < self.lbx + tol)
         upper = np.flatnonzero(z > self.ubx - tol)
-        grad = sp.csc_matrix(self._grad_phi(z).sparse()).T.tocsc()
+        grad = self._grad_phi(z).T.tocsc()
         return {"z": z, "G": grad, "J_eq": jac[np.flatnonzero(eq)], "J_ineq": jac[np.flatnonzero(active_ineq)],
                 "lower": lower, "upper": upper}
 
     def phi_values(self, forces: np.ndarray) -> np.ndarray:
         """Phi_k (summed over frames) at given forces."""
-        return np.asarray(self._phi(self.lift(forces))).ravel()
+        return np.asarray(self._f_phi(self._frames(self.lift(forces)), self._params)).sum(axis=1)
