@@ -1,8 +1,181 @@
-# Study target: force_sharing (Becanovic et al. 2022). Until the study's stages land, the target
-# builds the real per-subject stages: preprocessing, models, IK and ID.
+# Study target: force_sharing (Becanovic et al. 2022): muscle force sharing by inverse optimal
+# control, bilevel vs inverse KKT, on every force_sharing subject of the sheet (ceinms_s06,
+# rajagopal_walk). Per dataset: frames (A_t, tau_t, force bounds) -> reference forces (SYNTHETIC
+# consistent/inconsistent, or measured from studies.force_sharing.reference_files) -> one IOC job
+# per reference and phase -> tables and figures; plus the three-muscle counterexample.
+
+FS_RESULTS = "results/force_sharing"
+FS_PHASES = ("stance", "swing")
+
+
+wildcard_constraints:
+    reference="consistent|inconsistent|measured",
+    phase="stance|swing",
+
+
+def fs_config():
+    return stage_config("studies")["force_sharing"]
+
+
+def fs_settings(wildcards):
+    """The study settings a subject's jobs use: only that subject's muscle list and file."""
+    settings = fs_config()
+    settings["muscles"] = {k: v for k, v in settings["muscles"].items() if k == wildcards.subject}
+    settings["reference_files"] = {k: v for k, v in settings["reference_files"].items() if k == wildcards.subject}
+    return settings
+
+
+def fs_subjects():
+    return trial_subjects("force_sharing")
+
+
+def fs_references(subject):
+    refs = list(fs_config()["references"])
+    if subject in fs_config()["reference_files"] and "measured" not in refs:
+        refs.append("measured")
+    return refs
+
+
+def fs_measured(wildcards):
+    files = fs_config()["reference_files"]
+    return {"measured": files[wildcards.subject]} if wildcards.subject in files else {}
+
+
+def fs_identified(wildcards):
+    refs = fs_references(wildcards.subject)
+    return {
+        "weights": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_weights.parquet",
+                          subject=wildcards.subject, reference=refs, phase=FS_PHASES),
+        "predictions": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_predictions.parquet",
+                              subject=wildcards.subject, reference=refs, phase=FS_PHASES),
+    }
+
+
+FS_TABLES = ("table_objectives", "table_weights", "table_stiffness", "emg_correlation")
+FS_FIGURES = ("forces", "rmse_by_objective", "stiffness")
+
+
+def force_sharing_targets():
+    if not study_enabled("force_sharing"):
+        return []
+    return [f"{FS_RESULTS}/counterexample.csv", f"{FS_RESULTS}/counterexample.png"] + expand(
+        f"{FS_RESULTS}/{{subject}}/{{name}}", subject=fs_subjects(),
+        name=[f"{t}.{ext}" for t in FS_TABLES for ext in ("csv", "md")] + [f"{f}.png" for f in FS_FIGURES])
+
+
+rule force_sharing_frames:
+    input:
+        geometry="results/muscles/force_sharing/{subject}/geometry.parquet",
+        surrogates="results/muscles/force_sharing/{subject}/surrogates.json",
+        id="results/kinematics/force_sharing/{subject}/id.parquet",
+        ik="results/kinematics/force_sharing/{subject}/ik.parquet",
+        events="results/preprocess/force_sharing/{subject}/events.parquet",
+        cycles="results/preprocess/force_sharing/{subject}/cycles.parquet",
+        muscles="results/model/force_sharing/{subject}/muscles.parquet",
+    output:
+        frames=f"{FS_RESULTS}/{{subject}}/frames.parquet",
+    params:
+        settings=fs_settings,
+        stage_version=STAGE_VERSIONS["force_sharing"],
+    log:
+        "logs/force_sharing_frames/{subject}.log",
+    benchmark:
+        "benchmarks/force_sharing_frames/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../workflow/scripts/force_sharing_frames.py"
+
+
+rule force_sharing_reference:
+    input:
+        unpack(fs_measured),
+        frames=f"{FS_RESULTS}/{{subject}}/frames.parquet",
+    output:
+        reference=f"{FS_RESULTS}/{{subject}}/reference.parquet",
+    params:
+        settings=fs_settings,
+        stage_version=STAGE_VERSIONS["force_sharing"],
+    log:
+        "logs/force_sharing_reference/{subject}.log",
+    benchmark:
+        "benchmarks/force_sharing_reference/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=30,
+    script:
+        "../workflow/scripts/force_sharing_reference.py"
+
+
+rule force_sharing_identify:
+    input:
+        frames=f"{FS_RESULTS}/{{subject}}/frames.parquet",
+        reference=f"{FS_RESULTS}/{{subject}}/reference.parquet",
+    output:
+        weights=f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_weights.parquet",
+        predictions=f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_predictions.parquet",
+    params:
+        settings=fs_settings,
+        stage_version=STAGE_VERSIONS["force_sharing"],
+    log:
+        "logs/force_sharing_identify/{subject}/{reference}_{phase}.log",
+    benchmark:
+        "benchmarks/force_sharing_identify/{subject}/{reference}_{phase}.tsv"
+    threads: 1
+    resources:
+        mem_mb=3000,
+        runtime=120,
+    script:
+        "../workflow/scripts/force_sharing_identify.py"
+
+
+rule force_sharing_report:
+    input:
+        unpack(fs_identified),
+        frames=f"{FS_RESULTS}/{{subject}}/frames.parquet",
+    output:
+        [f"{FS_RESULTS}/{{subject}}/{t}.{ext}" for t in FS_TABLES for ext in ("csv", "md")],
+        [f"{FS_RESULTS}/{{subject}}/{f}.png" for f in FS_FIGURES],
+    params:
+        references=lambda w: fs_references(w.subject),
+        main_reference=lambda w: "measured" if "measured" in fs_references(w.subject) else fs_references(w.subject)[-1],
+        stage_version=STAGE_VERSIONS["force_sharing"],
+    log:
+        "logs/force_sharing_report/{subject}.log",
+    benchmark:
+        "benchmarks/force_sharing_report/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=2000,
+        runtime=20,
+    script:
+        "../workflow/scripts/force_sharing_report.py"
+
+
+rule force_sharing_counterexample:
+    output:
+        table=f"{FS_RESULTS}/counterexample.csv",
+        figure=f"{FS_RESULTS}/counterexample.png",
+    params:
+        settings=lambda w: {"counterexample": fs_config()["counterexample"]},
+        stage_version=STAGE_VERSIONS["force_sharing"],
+    log:
+        "logs/force_sharing_counterexample/counterexample.log",
+    benchmark:
+        "benchmarks/force_sharing_counterexample/counterexample.tsv"
+    threads: 1
+    resources:
+        mem_mb=1000,
+        runtime=10,
+    script:
+        "../workflow/scripts/force_sharing_counterexample.py"
 
 
 rule force_sharing:
     input:
         preprocess_targets("force_sharing"),
         kinematics_targets("force_sharing"),
+        force_sharing_targets(),

@@ -102,5 +102,5 @@ def plot_counterexample(table: pd.DataFrame, curve: dict[str, Any], path: str | 
     ax2.set_title("prediction error along the Pareto set")
     ax2.legend()
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=120, format="png")
     plt.close(fig)

@@ -1,0 +1,22 @@
+"""Rule force_sharing_reference: frames -> reference.parquet (SYNTHETIC consistent/inconsistent
+forces, plus measured forces when the config names a file for the subject)."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ioc.sharing_stages import run_reference  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        measured = snakemake.input.get("measured") if hasattr(snakemake.input, "measured") else None
+        out = run_reference(snakemake.input.frames, snakemake.params.settings, measured=measured)
+        write_parquet(snakemake.output.reference, out.table, units=out.units, metadata=out.metadata)
+        log.info("reference forces (%s): %s", out.metadata["sources"], out.metadata["solver"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake

@@ -1,0 +1,31 @@
+"""Rule force_sharing_report: frames + identified weights/predictions -> the dataset's tables and figures."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+import pandas as pd  # noqa: E402
+
+from gaitflow.io import read_parquet  # noqa: E402
+from gaitflow.report.force_sharing import write_report  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        frames, meta = read_parquet(snakemake.input.frames)
+        predictions: dict[str, list[pd.DataFrame]] = {}
+        for path in snakemake.input.predictions:
+            table, pmeta = read_parquet(path)
+            predictions.setdefault(pmeta["reference"], []).append(table)
+        weights = [read_parquet(p)[0] for p in snakemake.input.weights]
+        merged = {ref: pd.concat(parts, ignore_index=True) for ref, parts in predictions.items()}
+        out_dir = Path(snakemake.output[0]).parent
+        subject = snakemake.wildcards.subject
+        tables = write_report(out_dir, frames, meta, merged, weights, main_reference=snakemake.params.main_reference,
+                              title=f"{subject} ({'SYNTHETIC' if snakemake.params.main_reference != 'measured' else 'measured'} reference forces)")
+        log.info("table_weights:\n%s", tables["table_weights"].to_string())
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
