@@ -10,7 +10,8 @@ frames in one solve). Max-bilevel maximises L instead (the worst retrievable obj
   one warm-started direct solve, taken in batches of consecutive points.
 - Local phase from the ``n_starts`` best grid points: Gauss-Newton on the simplex for the
   minimisation (the step solves min_v ||J v - (f_data - f*(w) + J w)||^2 over the simplex with
-  J = df*/dw from :meth:`DirectSolver.sensitivity`, then a backtracking line search on L);
+  J = df*/dw from :meth:`DirectSolver.sensitivity`, then a backtracking line search on L, with
+  Levenberg-Marquardt damping when the step fails);
   projected gradient ascent (gradient -2 J^T (f_data - f*)) for max-bilevel.
 """
 
@@ -72,26 +73,44 @@ class BilevelResult:
 
 def _local_min(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: DirectSolution, max_iter: int,
                tol: float) -> tuple[np.ndarray, DirectSolution, float, int]:
+    """Gauss-Newton on the simplex with a backtracking line search, Levenberg-Marquardt damping
+    (min ||J v - c||^2 + lam ||v - w||^2) when the full step does not decrease L."""
     loss = outer_loss(ref, sol)
     it = 0
+    damping = 0.0
     for it in range(1, max_iter + 1):
         jac = solver.sensitivity(w, sol)
         resid = (ref - sol.forces).ravel()
         q, r = np.linalg.qr(jac)  # ||J v - c|| = ||R v - Q^T c|| + const: a K x K problem
-        v, _, _ = simplex_lstsq(r, q.T @ (resid + jac @ w), len(w))
-        d = v - w
-        if np.max(np.abs(d)) < tol:
+        c = q.T @ (resid + jac @ w)
+        scale = max(float(np.sum(r**2)) / len(w), 1e-30)
+        accepted, converged = False, False
+        floor = 1e-14 * float(np.sum(ref**2))  # below this L is solver noise
+        if loss <= floor:
             break
-        step, accepted = 1.0, False
-        while step > 1e-6:
-            w_new = project_simplex(w + step * d)
-            sol_new = solver.solve(w_new, warm=sol)
-            loss_new = outer_loss(ref, sol_new)
-            if sol_new.success and loss_new <= loss:
-                accepted = True
+        for _ in range(6):
+            if damping > 0:
+                root = np.sqrt(damping)
+                v, _, _ = simplex_lstsq(np.vstack([r, root * np.eye(len(w))]), np.concatenate([c, root * w]), len(w))
+            else:
+                v, _, _ = simplex_lstsq(r, c, len(w))
+            d = v - w
+            predicted = float(np.sum((r @ w - c) ** 2) - np.sum((r @ v - c) ** 2))
+            if np.max(np.abs(d)) < tol or predicted <= 1e-9 * loss:
+                converged = True
                 break
-            step *= 0.5
-        if not accepted:
+            for step in (1.0, 0.3):
+                w_new = project_simplex(w + step * d)
+                sol_new = solver.solve(w_new, warm=sol)
+                loss_new = outer_loss(ref, sol_new)
+                if sol_new.success and loss_new < loss:
+                    accepted = True
+                    break
+            if accepted:
+                damping = damping / 10.0 if damping > 1e-6 * scale else 0.0
+                break
+            damping = max(10.0 * damping, 1e-4 * scale)
+        if converged or not accepted:
             break
         moved = np.max(np.abs(w_new - w))
         w, sol, loss = w_new, sol_new, loss_new

@@ -32,11 +32,45 @@ __all__ = ["simplex_lstsq", "InverseKKTResult", "inverse_kkt", "kkt_residual"]
 _QP_IPOPT = {"tol": 1e-12, "max_iter": 1000, "print_level": 0, "linear_solver": "mumps"}
 
 
+def _simplex_dense(m: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """min ||M w - b|| on the simplex for a small dense M: NNLS with the equality as a heavily
+    weighted row picks the support, then the equality-constrained problem on that support is
+    solved exactly (KKT system) and kept if it stays >= 0."""
+    from scipy.optimize import nnls
+
+    k = m.shape[1]
+    rho = 1e3 * max(1.0, float(np.linalg.norm(m, 2)))
+    v, _ = nnls(np.vstack([m, rho * np.ones((1, k))]), np.concatenate([b, [rho]]), maxiter=50 * k)
+    support = v > 1e-12 * max(1.0, v.max())
+    ms = m[:, support]
+    n = int(support.sum())
+    kkt = np.block([[ms.T @ ms, np.ones((n, 1))], [np.ones((1, n)), np.zeros((1, 1))]])
+    try:
+        sol = np.linalg.solve(kkt, np.concatenate([ms.T @ b, [1.0]]))[:n]
+    except np.linalg.LinAlgError:
+        sol = None
+    out = np.zeros(k)
+    if sol is not None and np.all(sol >= 0):
+        out[support] = sol
+    else:
+        out = np.maximum(v, 0.0) / max(v.sum(), 1e-300)
+    return out
+
+
 def simplex_lstsq(m: Any, b: np.ndarray, n_w: int, lower: np.ndarray | None = None, upper: np.ndarray | None = None,
                   fixed_w: np.ndarray | None = None) -> tuple[np.ndarray, float, dict[str, Any]]:
     """min ||M z - b||^2 over z = (w, y): w (first n_w) on the simplex (or fixed to ``fixed_w``),
-    lower <= y <= upper (default free). M dense or scipy sparse. Returns (z, residual norm, report)."""
+    lower <= y <= upper (default free). M dense or scipy sparse. Returns (z, residual norm, report).
+    A small dense problem in w alone is solved directly (:func:`_simplex_dense`), others as a
+    sparse QP by IPOPT."""
     import casadi as ca
+
+    if not sp.issparse(m) and m.shape[1] == n_w and fixed_w is None and m.size <= 10000:
+        start = time.perf_counter()
+        m = np.asarray(m, dtype=float)
+        w = _simplex_dense(m, np.asarray(b, dtype=float).ravel())
+        return w, float(np.linalg.norm(m @ w - b)), {"status": "dense", "success": True, "iterations": 0,
+                                                      "wall_time_s": time.perf_counter() - start}
 
     m = sp.csc_matrix(m)
     n_rows, n_z = m.shape
