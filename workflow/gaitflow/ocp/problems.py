@@ -177,11 +177,16 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                   *, mode: str = "track", n_intervals: int = 25, scheme: str = "hermite-simpson",
                   final_time: float = 0.47008941, lumbar_optimal_torque: float = 150.0,
                   reserve_optimal_torque: float = 10.0, bounds: Mapping[str, tuple[float, float]] | None = None,
-                  ipopt: Mapping[str, Any] | None = None, terms=None) -> GaitProblem2D:  # noqa: ANN001
+                  ipopt: Mapping[str, Any] | None = None, terms=None,  # noqa: ANN001
+                  tendon: str = "rigid") -> GaitProblem2D:
     """Muscle-driven 2D half gait cycle with symmetry (positions, speeds and activations mirrored
     between start and end except pelvis_tx), implicit skeletal dynamics with zero pelvis residuals,
-    DeGroote-Fregly muscles (rigid tendon) on polynomial length surrogates, a lumbar torque
-    actuator and small reserve torques on the leg coordinates.
+    DeGroote-Fregly muscles on polynomial length surrogates, a lumbar torque actuator and small
+    reserve torques on the leg coordinates.
+
+    tendon "rigid" (the 2D model's choice) or "compliant": the normalised tendon force f~_T is a
+    state (mirrored like the activations), its derivative a control, and the fibre-tendon
+    equilibrium an implicit path constraint, as Moco's implicit compliant-tendon formulation.
 
     mode "track": min w_q int |q - q_ref|^2 + w_grf int |(GRF - GRF_ref)/BW|^2
                       + w_e int mean(e^2) + w_r int |reserve controls|^2;
@@ -193,8 +198,11 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                       w_k |q - q_ref|^2 + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
                       all divided by d, with the predict mode's average-speed constraint.
     """
-    from gaitflow.muscles.degroote import rigid_tendon_force
+    from gaitflow.muscles.degroote import compliant_tendon_force, rigid_tendon_force
 
+    if tendon not in ("rigid", "compliant"):
+        raise ValueError(f"tendon must be 'rigid' or 'compliant', got {tendon!r}")
+    compliant = tendon == "compliant"
     if mode not in ("track", "predict", "ioc"):
         raise ValueError(f"mode must be 'track', 'predict' or 'ioc', got {mode!r}")
     if (mode == "ioc") != (terms is not None):
@@ -210,12 +218,25 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     ocp.state("a", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.activation" for m in muscles.names])
     ocp.control("e", nm, lower=0.0, upper=1.0, nominal=0.5, labels=[f"{m}.excitation" for m in muscles.names])
     ocp.control("torque", nt, lower=-1.0, upper=1.0, labels=[f"{c}.actuator" for c in torques])
-    ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"], "a": muscles.activation_dynamics(u["e"], x["a"])})
+    if compliant:
+        ocp.state("ft", nm, lower=0.0, upper=5.0, nominal=1.0,
+                  labels=[f"{m}.normalized_tendon_force" for m in muscles.names])
+        ocp.control("dft", nm, lower=-50.0, upper=50.0, nominal=10.0,
+                    labels=[f"{m}.normalized_tendon_force_derivative" for m in muscles.names])
+
+    def state_derivatives(x: dict, u: dict, t: Any) -> dict:
+        out = {"q": x["qd"], "qd": u["qdd"], "a": muscles.activation_dynamics(u["e"], x["a"])}
+        if compliant:
+            out["ft"] = u["dft"]
+        return out
+
+    ocp.dynamics(state_derivatives)
     polys = [surrogates[m] for m in muscles.names]
     coord_index = {c: i for i, c in enumerate(names)}
     weight = gait.weight
 
-    def muscle_torques(x: dict) -> Any:
+    def muscle_forces(x: dict, u: dict) -> tuple[Any, list, Any]:
+        """Tendon forces (N), moment arms per muscle, equilibrium residual (compliant) or None."""
         q, qd = x["q"], x["qd"]
         lengths, speeds, arms = [], [], []
         for poly in polys:
@@ -226,7 +247,15 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
             lengths.append(lmt)
             speeds.append(ca.dot(grad, qdi))
             arms.append((poly.coordinates, -grad))
-        force = rigid_tendon_force(x["a"], ca.vertcat(*lengths), ca.vertcat(*speeds), muscles)["tendon_force"]
+        lmt, vmt = ca.vertcat(*lengths), ca.vertcat(*speeds)
+        if compliant:
+            out = compliant_tendon_force(x["a"], lmt, x["ft"], muscles, vmt=vmt,
+                                         normalized_tendon_force_derivative=u["dft"], mode="implicit")
+            return out["tendon_force"], arms, out["residual"]
+        return rigid_tendon_force(x["a"], lmt, vmt, muscles)["tendon_force"], arms, None
+
+    def muscle_torques(x: dict, u: dict) -> Any:
+        force, arms, _ = muscle_forces(x, u)
         tau = [0] * nq
         for k, (coords, arm) in enumerate(arms):
             for j, c in enumerate(coords):
@@ -234,7 +263,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         return ca.vertcat(*tau)
 
     def applied(x: dict, u: dict) -> Any:
-        tau = muscle_torques(x)
+        tau = muscle_torques(x, u)
         extra = [0] * nq
         for k, c in enumerate(torques):
             extra[coord_index[c]] = optimal[k] * u["torque"][k]
@@ -242,6 +271,8 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
 
     ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(x, u))[0] / weight, 0.0, 0.0,
                         name="dynamics")
+    if compliant:
+        ocp.path_constraint(lambda x, u, t: muscle_forces(x, u)[2], 0.0, 0.0, name="tendon_equilibrium")
     if mode == "track":
         q_ref = ocp.node_parameter("q_ref", nq)
         grf_ref = ocp.node_parameter("grf_ref", 6)
@@ -283,6 +314,9 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         q_end = ca.vertcat(*[x1["q"][i] - sign[i] * x0["q"][int(perm[i])] for i in keep])
         qd_end = x1["qd"] - ca.vertcat(*[sign[i] * x0["qd"][int(perm[i])] for i in range(nq)])
         a_end = x1["a"] - ca.vertcat(*[x0["a"][int(mperm[i])] for i in range(nm)])
+        if compliant:
+            ft_end = x1["ft"] - ca.vertcat(*[x0["ft"][int(mperm[i])] for i in range(nm)])
+            return ca.vertcat(q_end, qd_end, a_end, ft_end, x0["q"][tx])
         return ca.vertcat(q_end, qd_end, a_end, x0["q"][tx])
 
     ocp.endpoint_constraint(symmetry, 0.0, 0.0, name="symmetry")
