@@ -89,6 +89,19 @@ def aioc_max_iterations(wildcards):
     return cfg["synthetic"]["max_iterations"] if wildcards.subject == "synthetic" else cfg["ioc"]["max_iterations"]
 
 
+def aioc_settings(*sections):
+    """The study settings a job uses: ``sections`` plus the synthetic task (not its iteration
+    counts or initialisations, which reach the jobs that use them as their own params)."""
+    cfg = aioc_config()
+    out = {k: cfg[k] for k in ("n_intervals", "surrogates", "tracking", *sections)}
+    if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
+        out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in ("max_iterations", "initial_weights")}
+    if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights
+        out["ioc"] = {"initial_weights": cfg["ioc"]["initial_weights"]}
+    out["synthetic"] = {k: cfg["synthetic"][k] for k in ("participant", "speed_m_s", "stride_frequency_hz")}
+    return out
+
+
 def aioc_report_inputs(wildcards):
     cfg = aioc_config()
     inits = sorted(cfg["synthetic"]["initial_weights"])
@@ -117,7 +130,7 @@ rule adaptive_ioc_reference:
         kind=lambda w: aioc_kind(w.subject),
         subject=aioc_subject,
         true_weights=aioc_true_weights,
-        settings=lambda w: {k: v for k, v in aioc_config().items() if k in ("n_intervals", "surrogates", "tracking", "synthetic")},
+        settings=lambda w: aioc_settings(),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
         "logs/adaptive_ioc_reference/{subject}.log",
@@ -144,7 +157,7 @@ rule adaptive_ioc_run:
         true_weights=aioc_true_weights,
         initial_weights=aioc_initial_weights,
         max_iterations=aioc_max_iterations,
-        settings=lambda w: {k: v for k, v in aioc_config().items() if k in ("n_intervals", "surrogates", "tracking", "synthetic", "ioc")},
+        settings=lambda w: aioc_settings("ioc"),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
         "logs/adaptive_ioc_run/{subject}_{init}.log",
@@ -168,7 +181,7 @@ rule adaptive_ioc_ga:
     params:
         kind=lambda w: aioc_kind(w.subject),
         subject=aioc_subject,
-        settings=lambda w: {k: v for k, v in aioc_config().items() if k in ("n_intervals", "surrogates", "tracking", "synthetic", "ioc", "ga")},
+        settings=lambda w: aioc_settings("ga"),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
         "logs/adaptive_ioc_ga/{subject}.log",

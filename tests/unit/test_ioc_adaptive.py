@@ -157,3 +157,13 @@ def test_failed_retry_skips_the_update_instead_of_poisoning_it() -> None:
     preds = [c for c in toy.calls if c[0] == "prediction" and c[2]]
     assert preds[3][3] is preds[2][3]
     assert res.status == "max_iterations"
+
+
+def test_eta_grid_search_prefers_the_step_that_gets_closest() -> None:
+    from gaitflow.ioc.adaptive import eta_grid_search
+
+    grid = eta_grid_search(Toy(), np.full(4, 2.0), None, None, TRUE, [0.5, 5.0, 20.0], iterations=15, clip=1.0,
+                           momentum=0.5, tolerance=0.0)
+    assert list(grid["eta"]) == [20.0, 5.0, 0.5]  # small steps barely move in 15 updates
+    assert grid["final_weight_error"].is_monotonic_increasing
+    assert (grid["solves"] == 2 * 16).all()

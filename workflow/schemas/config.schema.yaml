@@ -293,9 +293,9 @@ properties:
               enabled: {type: boolean, default: false, description: "weld forearm crutches on for the shipped trial (its data has no crutch forces)"}
               parent: {type: string, default: "radius_{side}"}
               mass_kg: {type: number, minimum: 0, default: 0.6}
-              length_m: {type: number, exclusiveMinimum: 0, default: 0.85, description: handle to tip}
+              length_m: {type: number, exclusiveMinimum: 0, default: 0.95, description: handle to tip}
               translation_m: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.0, -0.24, 0.0]}
-              rotation_deg: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.0, 0.0, 15.0]}
+              rotation_deg: {type: array, items: {type: number}, minItems: 3, maxItems: 3, default: [0.0, 0.0, 15.0], description: "pose of the handle frame in the forearm frame, for the shipped trial; the synthetic crutch trial holds the crutches vertical at the mean posture and its formulation runs estimate the pose from the crutch markers"}
           crutch_trial:
             type: object
             additionalProperties: false
@@ -313,6 +313,61 @@ properties:
         default: {}
         properties:
           enabled: {type: boolean, default: true}
+          coordinates:
+            type: array
+            items: {type: string}
+            minItems: 1
+            default: [hip_flexion_r, hip_adduction_r, knee_angle_r, ankle_angle_r]
+            description: "joints whose ID torques the muscles share (columns <coordinate>_moment of id.parquet)"
+          side: {enum: [r, l], default: r, description: "cycles from heel strike to heel strike of this foot"}
+          n_points: {type: integer, minimum: 2, default: 101, description: "samples per time-normalised cycle"}
+          percent_step: {type: number, exclusiveMinimum: 0, default: 1, description: "keep every percent_step % of the cycle"}
+          max_cycles: {type: ["integer", "null"], minimum: 1, default: 10, description: "first cycles used (null = all)"}
+          stance_end_percent: {type: number, minimum: 0, maximum: 100, default: 60, description: "stance = 0..this %, swing = the rest"}
+          specific_tension_pa: {type: number, exclusiveMinimum: 0, default: 600000.0, description: "PCSA = f0 / specific tension"}
+          muscles:
+            type: object
+            default: {}
+            additionalProperties: {type: array, items: {type: string}, minItems: 1}
+            description: "per subject of the sheet: the model's names of the study's muscles"
+          references:
+            type: array
+            items: {enum: [consistent, inconsistent, measured]}
+            default: [consistent, inconsistent]
+            description: "reference forces the IOC runs on (measured needs reference_files)"
+          reference_files:
+            type: object
+            default: {}
+            additionalProperties: {type: string}
+            description: "per subject: measured or EMG-driven forces (Parquet: cycle, percent, <muscle>; or time, <muscle>; or .sto)"
+          synthetic:
+            type: object
+            default: {}
+            properties:
+              stance: {type: object, additionalProperties: {type: number, minimum: 0}, default: {w5: 0.22, w6: 0.18, w10: 0.05, w13: 0.33, w14: 0.22}}
+              swing: {type: object, additionalProperties: {type: number, minimum: 0}, default: {w7: 0.61, w12: 0.25, w13: 0.15}}
+              sigma_cycle: {type: number, minimum: 0, default: 0.15, description: "log-normal gain per cycle and muscle"}
+              sigma_frame: {type: number, minimum: 0, default: 0.05, description: "log-normal factor per frame and muscle"}
+              seed: {type: integer, default: 6}
+          bilevel:
+            type: object
+            default: {}
+            properties:
+              resolution: {type: integer, minimum: 1, default: 2, description: "simplex grid step 1/resolution (C(resolution+14, 14) points)"}
+              n_starts: {type: integer, minimum: 1, default: 3, description: "local searches from the best grid points"}
+              max_iter: {type: integer, minimum: 0, default: 20, description: "Gauss-Newton / gradient-ascent iterations per start"}
+              tol: {type: number, exclusiveMinimum: 0, default: 1.0e-6, description: "stop when no weight moves more than this"}
+          ipopt:
+            type: object
+            default: {}
+            properties:
+              tol: {type: number, exclusiveMinimum: 0, default: 1.0e-8}
+              max_iter: {type: integer, minimum: 1, default: 500}
+          counterexample:
+            type: object
+            default: {}
+            properties:
+              resolution: {type: integer, minimum: 1, default: 20}
       adaptive_ioc:
         type: object
         default: {}
@@ -345,9 +400,9 @@ properties:
             default: {}
             properties:
               initial_weights: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 4, maxItems: 4, default: [1.0, 1.0, 1.0, 1.0]}
-              eta: {type: number, exclusiveMinimum: 0, default: 1.0}
+              eta: {type: number, exclusiveMinimum: 0, default: 20.0, description: "step size (grid search on the synthetic problem)"}
               momentum: {type: number, minimum: 0, maximum: 1, default: 0.5}
-              clip: {type: [number, "null"], exclusiveMinimum: 0, default: 1.0, description: "max norm of C' - C_ref"}
+              clip: {type: [number, "null"], exclusiveMinimum: 0, default: 0.02, description: "max norm of C' - C_ref (cost vectors are O(1e-3..1e-2))"}
               lower_fraction: {type: number, exclusiveMinimum: 0, default: 0.1}
               patience: {type: integer, minimum: 1, default: 5}
               max_iterations: {type: integer, minimum: 0, default: 100}

@@ -125,7 +125,7 @@ def _attempt(solve: Callable[[np.ndarray, Any, bool], InnerResult], weights: np.
 
 
 def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], start_prediction: Any,
-                     start_reference: Any, *, eta: float = 1.0, momentum: float = 0.5, clip: float | None = 1.0,
+                     start_reference: Any, *, eta: float = 20.0, momentum: float = 0.5, clip: float | None = 0.02,
                      lower_fraction: float = 0.1, patience: int = 5, max_iterations: int = 100,
                      tolerance: float = 1e-4, max_failures: int = 3, true_weights: Sequence[float] | None = None,
                      progress: Callable[[dict[str, Any]], None] | None = None) -> AdaptiveIOCResult:
@@ -186,3 +186,21 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
                 break
     table = pd.DataFrame(rows)
     return AdaptiveIOCResult(w, table, good_pred, good_ref, status, solves, clock() - begin)
+
+
+def eta_grid_search(inner: InnerProblem, initial_weights: Sequence[float], start_prediction: Any,
+                    start_reference: Any, true_weights: Sequence[float], etas: Sequence[float], *,
+                    iterations: int = 10, **options: Any) -> pd.DataFrame:
+    """The step size by grid search on a known-weight problem: ``iterations`` updates per eta from
+    the same start; one row per eta (final weight error, best error, solves, status), best first."""
+    rows = []
+    for eta in etas:
+        res = run_adaptive_ioc(inner, initial_weights, start_prediction, start_reference, eta=float(eta),
+                               max_iterations=iterations, true_weights=true_weights, **options)
+        errors = res.log["weight_error"].dropna()
+        rows.append({"eta": float(eta), "final_weight_error": float(errors.iloc[-1]),
+                     "best_weight_error": float(errors.min()), "solves": res.solves, "status": res.status})
+    return pd.DataFrame(rows).sort_values("final_weight_error", kind="stable").reset_index(drop=True)
+
+
+__all__ += ["eta_grid_search"]

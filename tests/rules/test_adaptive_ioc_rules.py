@@ -1,0 +1,84 @@
+"""The adaptive_ioc study's rules through Snakemake: the job layout (one job per participant and
+method) and a two-iteration IOC of the synthetic known-weight problem through the rule, whose
+logged weights must follow the update rule and whose solution must satisfy the symmetry and speed
+constraints. The real run takes a few minutes (cold reference chain + IOC job)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gaitflow.io import read_parquet
+from gaitflow.ocp.gait import mirror_permutation
+from tests.workflow_copy import Workflow
+
+pytestmark = pytest.mark.snakemake
+
+SMALL = """
+studies:
+  adaptive_ioc:
+    cohort: [p01]
+    ioc:
+      max_iterations: 2
+      eta: 20.0
+      momentum: 0.5
+      clip: 1.0
+    synthetic:
+      max_iterations: 2
+      initial_weights: {mixed: [0.25, 1.0, 0.25, 1.0]}
+    ga:
+      population: 4
+      generations: 1
+"""
+
+
+def test_one_job_per_participant_and_method(small_workflow: Workflow) -> None:
+    (small_workflow.root / "config/small.yaml").write_text(SMALL)
+    jobs = small_workflow.scheduled("adaptive_ioc", "--configfile", "config/small.yaml")
+    by_rule: dict[str, list[dict[str, str]]] = {}
+    for rule, wildcards in jobs:
+        by_rule.setdefault(rule, []).append(wildcards)
+    assert sorted(w["subject"] for w in by_rule["adaptive_ioc_reference"]) == ["p01", "subject01", "synthetic"]
+    assert sorted((w["subject"], w["init"]) for w in by_rule["adaptive_ioc_run"]) == [
+        ("p01", "ones"), ("subject01", "ones"), ("synthetic", "mixed")]
+    assert [w["subject"] for w in by_rule["adaptive_ioc_ga"]] == ["p01"]
+    assert len(by_rule["adaptive_ioc_report"]) == 1
+
+
+def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) -> None:
+    root = small_workflow.root
+    (root / "config/small.yaml").write_text(SMALL)
+    target = "results/ioc/adaptive_ioc/synthetic/ioc_mixed.parquet"
+    small_workflow.snakemake(target, "--configfile", "config/small.yaml")
+    log, meta = read_parquet(root / target)
+    assert meta["synthetic"] is True and meta["true_weights"] == [0.5, 0.5, 0.5, 0.5]
+    assert list(log["iteration"]) == [0, 1, 2]
+    assert (log["status"] == "ok").all(), log[["status_ref", "status_pred"]]
+    w = log[["w1", "w2", "w3", "w4"]].to_numpy(float)
+    np.testing.assert_allclose(w[0], [0.25, 1.0, 0.25, 1.0])
+    # the update rule by hand from the logged cost vectors (eta 20, momentum 0.5, clip 1, bound w0/10)
+    g = [log[[f"c_pred_{i}" for i in range(1, 5)]].to_numpy(float)[k] - log[[f"c_ref_{i}" for i in range(1, 5)]].to_numpy(float)[k]
+         for k in range(2)]
+    clip = [gk * min(1.0, 1.0 / np.linalg.norm(gk)) for gk in g]
+    lower = 0.1 * w[0]
+    v1 = 20.0 * clip[0]
+    np.testing.assert_allclose(w[1], np.maximum(w[0] + v1, lower), rtol=1e-10)
+    v1 = np.where(w[0] + v1 <= lower, 0.0, v1)
+    np.testing.assert_allclose(w[2], np.maximum(w[1] + 0.5 * v1 + 20.0 * clip[1], lower), rtol=1e-10)
+    np.testing.assert_allclose(log["weight_error"], np.linalg.norm(w - 0.5, axis=1) / 1.0, rtol=1e-10)
+    assert log["solves"].iloc[-1] == 6 and meta["dc_solves"] == 8
+    # the final prediction: symmetric half cycle at the study's 1.2 m/s, 0.5 s
+    solution, smeta = read_parquet(root / "results/ioc/adaptive_ioc/synthetic/ioc_mixed_solution.parquet")
+    assert smeta["solver"]["success"] and smeta["units"]["grf_r.fy"] == "N"
+    coords = [c for c in solution.columns if "." not in c and c != "time"]
+    assert solution["time"].iloc[-1] == pytest.approx(0.5)
+    q0, q1 = solution[coords].iloc[0].to_numpy(), solution[coords].iloc[-1].to_numpy()
+    perm, sign = mirror_permutation(coords)
+    for i, c in enumerate(coords):
+        if c != "pelvis_tx":
+            assert q1[i] == pytest.approx(sign[i] * q0[perm[i]], abs=1e-6), c
+    assert (q1[coords.index("pelvis_tx")] - q0[coords.index("pelvis_tx")]) / 0.5 == pytest.approx(1.2, rel=1e-6)
+    acts = [c for c in solution.columns if c.endswith(".activation")]
+    aperm, _ = mirror_permutation([c.split(".")[0] for c in acts])
+    a0, a1 = solution[acts].iloc[0].to_numpy(), solution[acts].iloc[-1].to_numpy()
+    np.testing.assert_allclose(a1, a0[aperm], atol=1e-6)
