@@ -44,7 +44,7 @@ def counterexample_problem() -> DirectSolver:
     return DirectSolver(data, terms)
 
 
-def run_counterexample(resolution: int = 20, n_starts: int = 2) -> tuple[pd.DataFrame, dict[str, Any]]:
+def run_counterexample(resolution: int = 20, n_starts: int = 2, n_curve: int = 101) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The table of the counterexample (rows bilevel, max_bilevel, ikkt) and a dict with the
     Pareto curve for the figure."""
     solver = counterexample_problem()
@@ -58,8 +58,12 @@ def run_counterexample(resolution: int = 20, n_starts: int = 2) -> tuple[pd.Data
     table = pd.DataFrame([{"method": m, "w_1": w[0], "w_2": w[1], "f_1": f[0], "f_2": f[1], "f_3": f[2],
                            "distance": float(np.linalg.norm(f - F_STAR)),
                            "kkt_residual": kkt_residual(solver, ref, w)} for m, w, f in rows], columns=COLUMNS)
-    w1 = np.linspace(0.0, 1.0, 201)
-    curve = np.array([solver.solve([a, 1 - a]).forces[0] for a in w1])
+    w1 = np.linspace(0.0, 1.0, n_curve)
+    curve, warm = [], None
+    for a in w1:
+        warm = solver.solve([a, 1 - a], warm=warm)
+        curve.append(warm.forces[0])
+    curve = np.array(curve)
     return table, {"w_1": w1, "forces": curve}
 
 
