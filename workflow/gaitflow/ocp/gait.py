@@ -74,10 +74,11 @@ class GaitModel:
                 raise ModelError(f"contact {contact.name!r}: half space on body {plane.body!r} (only ground floors)")
             point, normal = half_space_plane(plane)
             position = placements[contact.sphere].translation
-            velocity = ca.jacobian(position, q) @ qd
+            # J qd by one forward sweep (jtimes), not a formed Jacobian: smaller graphs, faster builds
+            velocity = ca.jtimes(position, q, qd)
             jid = self.model.body_placements[sphere.body][0]
             rot = joints[jid].rotation
-            rdot = ca.reshape(ca.jacobian(ca.vec(rot), q) @ qd, 3, 3)
+            rdot = ca.reshape(ca.jtimes(ca.vec(rot), q, qd), 3, 3)
             omega_hat = rdot @ rot.T
             omega = ca.vertcat(omega_hat[2, 1], omega_hat[0, 2], omega_hat[1, 0])
             force, at = sphere_half_space_force(position, velocity, sphere.radius, point, normal, contact.parameters,
