@@ -28,7 +28,7 @@ import numpy as np
 from gaitflow.ioc.inverse_kkt import simplex_lstsq
 from gaitflow.ioc.sharing import DirectSolution, DirectSolver
 
-__all__ = ["simplex_grid", "project_simplex", "BilevelResult", "bilevel", "outer_loss"]
+__all__ = ["simplex_grid", "project_simplex", "BilevelResult", "GridEvaluation", "evaluate_grid", "bilevel", "outer_loss"]
 
 
 def simplex_grid(k: int, resolution: int) -> np.ndarray:
@@ -130,7 +130,7 @@ def _local_max(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: Direct
         if alpha is None:
             alpha = 0.5 / max(np.max(np.abs(grad)), 1e-30)
         accepted = False
-        while alpha > 1e-12 / max(np.max(np.abs(grad)), 1e-30):
+        for _ in range(6):
             w_new = project_simplex(w + alpha * grad)
             if np.max(np.abs(w_new - w)) < tol:
                 break
@@ -147,33 +147,60 @@ def _local_max(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: Direct
     return w, sol, loss, it
 
 
-def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2, n_starts: int = 3,
-            max_iter: int = 30, tol: float = 1e-9, maximise: bool = False, batch_size: int = 50,
-            grid: np.ndarray | None = None) -> BilevelResult:
-    """Bilevel (or max-bilevel) weights for reference forces (n_t, n_m) of the solver's frames."""
+@dataclass
+class GridEvaluation:
+    """The global phase: L at every grid point (NaN where the direct solve failed) and the solutions."""
+
+    grid: np.ndarray
+    losses: np.ndarray
+    solutions: list[DirectSolution | None]
+    wall_time_s: float
+    failed: int
+
+    def vertex_solution(self, k: int) -> DirectSolution | None:
+        """The solution at the k-th vertex e_k (phi_k alone), if the grid has it."""
+        hits = np.flatnonzero(np.all(np.isclose(self.grid, np.eye(self.grid.shape[1])[k]), axis=1))
+        return self.solutions[int(hits[0])] if len(hits) else None
+
+
+def evaluate_grid(solver: DirectSolver, reference: np.ndarray, grid: np.ndarray, batch_size: int = 50) -> GridEvaluation:
+    """One direct solve per grid point, warm-started along each batch of consecutive points."""
     ref = np.asarray(reference, dtype=float)
-    start_time = time.perf_counter()
-    grid = simplex_grid(solver.n_k, resolution) if grid is None else np.asarray(grid, dtype=float)
+    start = time.perf_counter()
     losses = np.full(len(grid), np.nan)
+    solutions: list[DirectSolution | None] = [None] * len(grid)
     failed = 0
-    solutions: dict[int, DirectSolution] = {}
     for b0 in range(0, len(grid), batch_size):
         warm = None
         for i in range(b0, min(b0 + batch_size, len(grid))):
             sol = solver.solve(grid[i], warm=warm)
             if sol.success:
                 losses[i] = outer_loss(ref, sol)
+                solutions[i] = sol
                 warm = sol
             else:
                 failed += 1
+    return GridEvaluation(np.asarray(grid), losses, solutions, time.perf_counter() - start, failed)
+
+
+def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2, n_starts: int = 3,
+            max_iter: int = 30, tol: float = 1e-9, maximise: bool = False, batch_size: int = 50,
+            grid: np.ndarray | None = None, evaluation: GridEvaluation | None = None) -> BilevelResult:
+    """Bilevel (or max-bilevel) weights for reference forces (n_t, n_m) of the solver's frames.
+    ``evaluation`` reuses a global phase already run (e.g. shared by bilevel and max-bilevel)."""
+    ref = np.asarray(reference, dtype=float)
+    start_time = time.perf_counter()
+    if evaluation is None:
+        grid = simplex_grid(solver.n_k, resolution) if grid is None else np.asarray(grid, dtype=float)
+        evaluation = evaluate_grid(solver, ref, grid, batch_size)
+    grid, losses = evaluation.grid, evaluation.losses
     sign = -1.0 if maximise else 1.0
     ranked = [i for i in np.argsort(sign * losses) if np.isfinite(losses[i])][: max(1, n_starts)]
-    grid_time = time.perf_counter() - start_time
     best: tuple[float, np.ndarray, DirectSolution] | None = None
     starts = []
     for i in ranked:
         w0 = grid[i]
-        sol0 = solver.solve(w0)
+        sol0 = evaluation.solutions[i]
         local = _local_max if maximise else _local_min
         w, sol, loss, iters = local(solver, ref, w0.copy(), sol0, max_iter, tol)
         starts.append({"grid_index": int(i), "grid_weights": w0.tolist(), "grid_loss": float(losses[i]),
@@ -182,7 +209,7 @@ def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2,
             best = (loss, w, sol)
     if best is None:
         raise RuntimeError("bilevel: every grid solve failed")
-    report = {"grid_points": int(len(grid)), "grid_failed": failed, "grid_wall_time_s": grid_time,
+    report = {"grid_points": int(len(grid)), "grid_failed": evaluation.failed, "grid_wall_time_s": evaluation.wall_time_s,
               "wall_time_s": time.perf_counter() - start_time, "resolution": resolution, "n_starts": len(ranked),
               "status": best[2].status}
     return BilevelResult(weights=best[1], loss=best[0], solution=best[2], maximise=maximise, grid=grid,

@@ -24,7 +24,7 @@ import pandas as pd
 
 from gaitflow.errors import DataError
 from gaitflow.io import read_parquet
-from gaitflow.ioc.bilevel import bilevel
+from gaitflow.ioc.bilevel import bilevel, evaluate_grid, simplex_grid
 from gaitflow.ioc.inverse_kkt import inverse_kkt, kkt_residual
 from gaitflow.ioc.objectives import OBJECTIVE_NAMES, FrameData, candidate_objectives, normalised, objective_scales
 from gaitflow.ioc.sharing import DirectSolver, feasible_frames
@@ -193,17 +193,21 @@ def run_identify(frames_path: str | Path, reference_path: str | Path, reference:
               "max_iter": int(bset["max_iter"]), "tol": float(bset["tol"])}
     results: list[dict[str, Any]] = []
     weights: dict[str, np.ndarray] = {}
+    solutions: dict[str, Any] = {}
     t0 = time.perf_counter()
-    bil = bilevel(solver, ref, **kwargs)
-    weights["bilevel"] = bil.weights
-    results.append({"method": "bilevel", "wall_time_s": time.perf_counter() - t0, "grid_points": bil.report["grid_points"],
-                    "starts": len(bil.starts), "iterations": int(sum(s["iterations"] for s in bil.starts))})
-    t0 = time.perf_counter()
-    mx = bilevel(solver, ref, maximise=True, **kwargs)
-    weights["max_bilevel"] = mx.weights
-    results.append({"method": "max_bilevel", "wall_time_s": time.perf_counter() - t0,
-                    "grid_points": mx.report["grid_points"], "starts": len(mx.starts),
-                    "iterations": int(sum(s["iterations"] for s in mx.starts))})
+    evaluation = evaluate_grid(solver, ref, simplex_grid(solver.n_k, kwargs["resolution"]))
+    grid_time = time.perf_counter() - t0
+    for method, maximise in (("bilevel", False), ("max_bilevel", True)):
+        t0 = time.perf_counter()
+        res = bilevel(solver, ref, maximise=maximise, evaluation=evaluation, **kwargs)
+        weights[method], solutions[f"J_{method}"] = res.weights, res.solution
+        results.append({"method": method, "wall_time_s": time.perf_counter() - t0 + grid_time,
+                        "grid_points": res.report["grid_points"], "starts": len(res.starts),
+                        "iterations": int(sum(s["iterations"] for s in res.starts))})
+        if method == "bilevel":
+            bil = res
+        else:
+            mx = res
     t0 = time.perf_counter()
     ik = inverse_kkt(solver, ref)
     weights["ikkt"] = ik.weights
@@ -212,16 +216,19 @@ def run_identify(frames_path: str | Path, reference_path: str | Path, reference:
     if reference in ("consistent", "inconsistent"):
         weights["true"] = weight_vector(settings["synthetic"][phase])
         results.append({"method": "true", "wall_time_s": 0.0, "grid_points": 0, "starts": 0, "iterations": 0})
-    # predictions of every objective
+    # predictions of every objective (phi_k alone: the grid's vertices)
     objectives = {"J_bilevel": weights["bilevel"], "J_max_bilevel": weights["max_bilevel"], "J_ikkt": weights["ikkt"]}
     if "true" in weights:
         objectives["J_true"] = weights["true"]
     for k, name in enumerate(OBJECTIVE_NAMES):
         objectives[name] = np.eye(len(OBJECTIVE_NAMES))[k]
+        solutions[name] = evaluation.vertex_solution(k)
     pred_rows = []
     solves: dict[str, Any] = {}
     for name, w in objectives.items():
-        sol = solver.solve(w)
+        sol = solutions.get(name)
+        if sol is None:
+            sol = solver.solve(w)
         solves[name] = sol.summary()
         block = table.iloc[rows][["cycle", "percent", "phase"]].reset_index(drop=True)
         block.insert(0, "objective", name)
