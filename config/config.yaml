@@ -44,6 +44,21 @@ studies:
     max_iter: 500
   force_sharing:
     enabled: true
+    max_cycles: 2             # quick preset: 2 cycles, every 5 % of the cycle, vertices-only grid
+    percent_step: 5
+    bilevel: {resolution: 1, n_starts: 1, max_iter: 6}
+    references: [consistent, inconsistent]
+    muscles:                  # the study's 35 muscles where the model has them (34 in each model)
+      ceinms_s06: [add_brev_r, add_long_r, add_mag1_r, add_mag2_r, add_mag3_r, glut_max1_r, glut_max2_r,
+                   glut_max3_r, glut_med1_r, glut_med2_r, glut_med3_r, glut_min1_r, glut_min2_r, glut_min3_r,
+                   iliacus_r, psoas_r, semimem_r, semiten_r, bifemlh_r, bifemsh_r, rect_fem_r, vas_med_r,
+                   vas_int_r, vas_lat_r, lat_gas_r, med_gas_r, tib_ant_r, tib_post_r, per_brev_r, per_long_r,
+                   per_tert_r, soleus_r, ext_dig_r, flex_dig_r]   # gait2392: adductor magnus in 3 parts
+      rajagopal_walk: [addbrev_r, addlong_r, addmagDist_r, addmagIsch_r, addmagMid_r, addmagProx_r, glmax1_r,
+                       glmax2_r, glmax3_r, glmed1_r, glmed2_r, glmed3_r, glmin1_r, glmin2_r, glmin3_r, iliacus_r,
+                       psoas_r, semimem_r, semiten_r, bflh_r, bfsh_r, recfem_r, vasmed_r, vasint_r, vaslat_r,
+                       gaslat_r, gasmed_r, tibant_r, tibpost_r, perbrev_r, perlong_r, soleus_r, edl_r,
+                       fdl_r]   # Rajagopal 2016: no peroneus tertius
   adaptive_ioc:
     enabled: true
     cohort: [p01, p02]        # quick preset: 2 of the 10 SYNTHETIC participants (full: all)

@@ -13,6 +13,9 @@ studies:
     max_iter: 3000
   force_sharing:
     enabled: true
+    max_cycles: 10            # the study's 10 cycles, every 1 % of the cycle
+    percent_step: 1
+    bilevel: {resolution: 2, n_starts: 3, max_iter: 20}
   adaptive_ioc:
     enabled: true
     cohort: null              # all ten SYNTHETIC participants of the sheet

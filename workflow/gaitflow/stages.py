@@ -12,6 +12,7 @@ STAGE_VERSIONS: dict[str, int] = {
     "inverse_dynamics": 1,
     "muscle_geometry": 1,
     "collocation": 1,
+    "force_sharing": 1,
     "adaptive_ioc": 1,
     "tracking_formulations": 1,
 }
