@@ -107,3 +107,30 @@ def test_no_cycle_in_the_data(stage_files):
     _write(files["events"], pd.DataFrame({"time": [0.1], "side": ["r"], "event": ["heel_strike"]}))
     with pytest.raises(DataError, match="no complete 'r' gait cycle"):
         _frames(files)
+
+
+def test_subject_without_muscle_list(stage_files):
+    from gaitflow.ioc.sharing_stages import run_frames
+
+    files, _ = stage_files
+    with pytest.raises(DataError, match="no muscle list for subject 'someone'"):
+        run_frames(files["geometry"], files["id"], files["ik"], files["events"], files["muscles"],
+                   files["surrogates"], None, {**SETTINGS, "muscles": {"other": ["m1"]}}, "someone")
+
+
+def test_measured_forces_by_cycle_or_by_time(stage_files, tmp_path):
+    from gaitflow.ioc.sharing_stages import _read_measured
+
+    files, _ = stage_files
+    table, _ = _frames(files)
+    by_cycle = table[["cycle", "percent"]].assign(m1=np.arange(len(table)) * 1.0, m2=5.0)
+    _write(tmp_path / "by_cycle.parquet", by_cycle)
+    got = _read_measured(tmp_path / "by_cycle.parquet", table, ["m1", "m2"])
+    np.testing.assert_array_equal(got, by_cycle[["m1", "m2"]].to_numpy())
+    t = np.linspace(0.0, 2.0, 201)
+    _write(tmp_path / "by_time.parquet", pd.DataFrame({"time": t, "m1": 100 * t, "m2": 3.0}))
+    got = _read_measured(tmp_path / "by_time.parquet", table, ["m1", "m2"])
+    np.testing.assert_allclose(got[:, 0], 100 * table["time"].to_numpy(), rtol=1e-12)
+    with pytest.raises(DataError, match=r"no column for muscles \['m2'\]"):
+        _write(tmp_path / "bad.parquet", pd.DataFrame({"time": t, "m1": t}))
+        _read_measured(tmp_path / "bad.parquet", table, ["m1", "m2"])
