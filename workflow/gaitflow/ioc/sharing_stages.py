@@ -153,8 +153,7 @@ def _read_measured(path: str | Path, frames: pd.DataFrame, muscles: Sequence[str
     if path.suffix in (".sto", ".mot"):
         from gaitflow.io import read_storage
 
-        df = read_storage(path)
-        df = df if isinstance(df, pd.DataFrame) else df[0]
+        df = read_storage(path).data
     else:
         df, _ = read_parquet(path)
     missing = [m for m in muscles if m not in df.columns]
