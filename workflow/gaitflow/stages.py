@@ -14,5 +14,5 @@ STAGE_VERSIONS: dict[str, int] = {
     "collocation": 1,
     "force_sharing": 1,
     "adaptive_ioc": 1,
-    "tracking_formulations": 1,
+    "tracking_formulations": 2,
 }

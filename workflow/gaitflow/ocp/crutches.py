@@ -53,12 +53,14 @@ class RigidAttachment:
     rotation_deg: Sequence[float] = (0.0, 0.0, 0.0)
     translation: Sequence[float] = (0.0, 0.0, 0.0)
     markers: Mapping[str, Sequence[float]] | None = None
+    rotation: np.ndarray | None = None  # a rotation matrix, instead of rotation_deg
 
     def pose(self) -> np.ndarray:
         from gaitflow.model.osim import body_fixed_xyz
 
         out = np.eye(4)
-        out[:3, :3] = body_fixed_xyz(np.radians(np.asarray(self.rotation_deg, float)))
+        out[:3, :3] = (np.asarray(self.rotation, float) if self.rotation is not None
+                       else body_fixed_xyz(np.radians(np.asarray(self.rotation_deg, float))))
         out[:3, 3] = np.asarray(self.translation, float)
         return out
 
@@ -87,10 +89,13 @@ def _rod(length: float, mass: float) -> tuple[list[float], list[float]]:
     return [0.0, -length / 2, 0.0], [i, 1e-4 * max(mass, 1e-9), i, 0.0, 0.0, 0.0]
 
 
-def crutch_bodies(settings: Mapping[str, Any]) -> list[RigidAttachment]:
+def crutch_bodies(settings: Mapping[str, Any], poses: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None
+                  ) -> list[RigidAttachment]:
     """Two forearm crutches from config: ``mass_kg``, ``length_m`` (handle to tip, along the crutch's
     -y), ``parent`` (forearm body, ``{side}`` replaced by r/l), ``translation_m`` and ``rotation_deg``
-    of the handle frame in the forearm frame (the left one mirrored: z and x/y rotations negated)."""
+    of the handle frame in the forearm frame (the left one mirrored: z and x/y rotations negated);
+    ``poses[side] = (rotation matrix, translation)`` overrides the config pose (e.g. estimated from
+    crutch markers, or vertical at the mean posture)."""
     out = []
     length, mass = float(settings["length_m"]), float(settings["mass_kg"])
     com, inertia = _rod(length, mass)
@@ -100,9 +105,32 @@ def crutch_bodies(settings: Mapping[str, Any]) -> list[RigidAttachment]:
         if side == "l":
             t[2], r[0], r[1] = -t[2], -r[0], -r[1]
         body = CRUTCH_BODY[side]
+        rotation = None
+        if poses and side in poses:
+            rotation, t = np.asarray(poses[side][0], float), np.asarray(poses[side][1], float)
         out.append(RigidAttachment(body, settings["parent"].format(side=side), mass, com, inertia, r, t,
-                                   markers={f"{body}.tip": (0.0, -length, 0.0), f"{body}.mid": (0.0, -length / 2, 0.0),
-                                            f"{body}.handle": (0.06, 0.0, 0.0)}))
+                                   markers=crutch_marker_locations(settings, side), rotation=rotation))
+    return out
+
+
+def crutch_marker_locations(settings: Mapping[str, Any], side: str) -> dict[str, tuple[float, float, float]]:
+    """Crutch marker name -> location in the crutch frame (tip, shaft middle, handle front)."""
+    length, body = float(settings["length_m"]), CRUTCH_BODY[side]
+    return {f"{body}.tip": (0.0, -length, 0.0), f"{body}.mid": (0.0, -length / 2, 0.02),
+            f"{body}.handle": (0.06, 0.0, 0.0)}
+
+
+def vertical_crutch_poses(model: OsimModel, q: np.ndarray, settings: Mapping[str, Any]
+                          ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Crutch poses (in the forearm frames) that hold the crutches vertical, facing forward, at the
+    posture q, with the handle at the config ``translation_m`` (left mirrored)."""
+    out = {}
+    for side in ("r", "l"):
+        parent = body_pose_in_ground(model, q, settings["parent"].format(side=side))
+        t = np.asarray(settings["translation_m"], float).copy()
+        if side == "l":
+            t[2] = -t[2]
+        out[side] = (parent.rotation.T, t)
     return out
 
 
@@ -330,8 +358,12 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
     from gaitflow.ocp import formulations as F
 
     ct = settings["crutch_trial"]
-    model = F.prepare_model(base, settings, crutches=True, orthoses=True)
     window = F.cycle_window(events, settings["cycle_side"], settings["window_s"])
+    braced = F.prepare_model(base, settings, crutches=False, orthoses=True)
+    in_window = (ik["time"] >= window[0]) & (ik["time"] <= window[1])
+    q_mean = ik.loc[in_window, braced.independent].to_numpy(float).mean(axis=0)
+    poses = vertical_crutch_poses(braced, q_mean, settings["crutches"])
+    model = F.prepare_model(base, settings, crutches=True, orthoses=True, crutch_poses=poses)
     weight = model.total_mass * float(np.linalg.norm(model.gravity))
     loads = crutch_load_profile(trial["time"].to_numpy(float), swing_intervals(events), weight,
                                 float(ct["body_weight_fraction"]), float(ct["ramp_s"]))
@@ -350,7 +382,8 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
     problem = F.build_formulation(
         model, ct["formulation"], reference, n_intervals=int(settings["n_intervals"]), scheme=settings["scheme"],
         scaling=F.Scaling(**settings["scaling"]), error_bounds=(float(eb["length_m"]), np.radians(float(eb["angle_deg"]))),
-        weights=settings["weights"], ipopt=F.ipopt_options(solver, settings.get("max_iter")))
+        weights=settings["weights"], measured=list(CRUTCH_LOAD.values()),
+        ipopt=F.ipopt_options(solver, settings.get("max_iter")))
     full = settings["full_tolerance"]
     eps = F.tolerances(model, reference, float(full["force_n"]), float(full["moment_nm"]))["full"]
     guess = F.initial_guesses(problem, reference, seed=0)["data"]
@@ -383,7 +416,8 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
             "solver": sol.report.as_dict(), "build_s": problem.build_s, "formulation": ct["formulation"],
             "body_weight_fraction": float(ct["body_weight_fraction"]), "rmse_to_source": rmse,
             "model_mass_kg": model.total_mass, "files": {k: str(v) for k, v in paths.items()},
-            "pelvis_residual_ratio_max": F.pelvis_residual_ratio(model, frame, problem.pelvis, eps)}
+            "pelvis_residual_ratio_max": F.pelvis_residual_ratio(model, frame, problem.pelvis, eps),
+            "crutch_poses": {side: {"rotation": r.tolist(), "translation": t.tolist()} for side, (r, t) in poses.items()}}
     units = {"time": "s", **{c: ("m" if model.coordinates[c].motion_type == "translational" else "rad")
                              for c in problem.coordinates}}
     return CrutchTrial(paths, coords, meta, units)
@@ -397,11 +431,24 @@ def crutch_reference(base: OsimModel, markers_path: str | Path, grf_path: str | 
     from gaitflow.kinematics.id import inverse_dynamics
     from gaitflow.ocp import formulations as F
 
-    model = F.prepare_model(base, settings, crutches=True, orthoses=True)
     table, bodies = read_lab_trial(markers_path, grf_path, loads_path)
-    loads = table[["time", *[c for c in table.columns if c.startswith("grf_")]]]
     coords = coordinates.copy()
     coords["time"] = table["time"].to_numpy()
+    braced = F.prepare_model(base, settings, crutches=False, orthoses=True)
+    q = coords[braced.independent].to_numpy(float)
+    poses = {}
+    for side in ("r", "l"):  # the study's way: mean of a 6-DoF fit of the crutch markers in the forearm frame
+        local = crutch_marker_locations(settings["crutches"], side)
+        names = list(local)
+        missing = [n for n in names if f"{n}.x" not in table.columns]
+        if missing:
+            raise DataError(f"crutch markers {missing} are not in the trial", path=markers_path, key=missing[0])
+        measured = np.stack([table[[f"{n}.{a}" for a in "xyz"]].to_numpy(float) for n in names], axis=1)
+        parent = [body_pose_in_ground(braced, qi, settings["crutches"]["parent"].format(side=side)) for qi in q]
+        poses[side] = estimate_crutch_pose(np.stack([p.rotation for p in parent]), np.stack([p.translation for p in parent]),
+                                           measured, np.array([local[n] for n in names]))
+    model = F.prepare_model(base, settings, crutches=True, orthoses=True, crutch_poses=poses)
+    loads = table[["time", *[c for c in table.columns if c.startswith("grf_")]]]
     result = inverse_dynamics(model, coords, loads, bodies, lowpass_hz=None)
     window = (float(table["time"].iloc[0]), float(table["time"].iloc[-1]))
     reference = F.trial_reference(model, table, coords, result.forces, result.residuals, bodies, window,

@@ -17,7 +17,7 @@ D1/D2   joint coordinates + GR      controls tracking the measured ones qdd / je
 Cost (A1): integral of |m - m_exp|^2 + |qdd|^2 in scaled variables (:class:`Scaling`: the study
 scaled mass by 0.25, length by 2, angle by 1 and time by 10, and derived the other units from
 these), so each term is of order one. GR per foot = force (3) and moment (3) about a fixed
-reference point of that foot (force-weighted mean COP on the floor), in ground; a crutch
+reference point of that foot (force-weighted mean COP of the window, on the floor), in ground; a crutch
 reaction is a force (3) applied at the crutch tip, which moves with the forearm.
 
 Joint coordinates stay within error bounds of the data (1 cm, 5 deg, configurable). The
@@ -159,7 +159,8 @@ def trial_reference(model: OsimModel, trial: pd.DataFrame, ik: pd.DataFrame, inv
                     source: str = "trial") -> TrialReference:
     """The reference of one window [t0, t1] (s, trial time) from the preprocessed trial, IK, ID and
     the initial pelvis residuals. Feet (``grf_<side>``) get a fixed reference point (force-weighted
-    mean COP of the whole trial, on the floor); ``tips`` maps other load prefixes (crutches) to
+    mean COP over the window, or over the trial if the foot is unloaded in the window, on the
+    floor); ``tips`` maps other load prefixes (crutches) to
     (body, tip position in that body)."""
     t0, t1 = window
     sel = (trial["time"] >= t0 - 1e-9) & (trial["time"] <= t1 + 1e-9)
@@ -200,10 +201,14 @@ def trial_reference(model: OsimModel, trial: pd.DataFrame, ik: pd.DataFrame, inv
             continue
         if prefix not in ("grf_r", "grf_l"):
             raise DataError(f"load {prefix!r} is neither a foot nor a configured crutch tip", path=source, key=prefix)
-        fy_all = np.clip(trial[f"{prefix}.fy"].to_numpy(dtype=float), 0, None)
-        cop_all = trial[[f"{prefix}.p{a}" for a in "xyz"]].to_numpy(dtype=float)
-        ok = np.isfinite(cop_all).all(axis=1) & (fy_all > 0)
-        point = (cop_all[ok] * fy_all[ok, None]).sum(axis=0) / max(fy_all[ok].sum(), 1e-12) if ok.any() else np.zeros(3)
+        point = np.zeros(3)
+        for part in (frame, trial):  # loaded in the window, else anywhere in the trial
+            fy_all = np.clip(part[f"{prefix}.fy"].to_numpy(dtype=float), 0, None)
+            cop_all = part[[f"{prefix}.p{a}" for a in "xyz"]].to_numpy(dtype=float)
+            ok = np.isfinite(cop_all).all(axis=1) & (fy_all > 0)
+            if ok.any():
+                point = (cop_all[ok] * fy_all[ok, None]).sum(axis=0) / fy_all[ok].sum()
+                break
         point[1] = 0.0
         cop = frame[[f"{prefix}.p{a}" for a in "xyz"]].to_numpy(dtype=float)
         cop = np.where(np.isfinite(cop), cop, point)
@@ -242,6 +247,7 @@ class FormulationProblem:
     scaling: Scaling
     weights: dict[str, float]
     error_bounds: np.ndarray
+    controlled: np.ndarray  # indices (into the reaction labels) of the GR that are controls
     build_s: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
 
@@ -270,12 +276,14 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
                       n_intervals: int = 20, scheme: str = "hermite-simpson", scaling: Scaling | None = None,
                       error_bounds: tuple[float, float] = (0.01, np.radians(5.0)),
                       weights: Mapping[str, float] | None = None, reaction_bounds: tuple[float, float] = (3000.0, 1000.0),
-                      ipopt: Mapping[str, Any] | None = None, expand: bool = True) -> FormulationProblem:
+                      measured: Sequence[str] = (), ipopt: Mapping[str, Any] | None = None,
+                      expand: bool = True) -> FormulationProblem:
     """Build one formulation on the window of ``reference`` (its duration, markers and loads).
 
     ``error_bounds`` = (m, rad) around the IK coordinates; ``weights`` (defaults 1): ``tracking``
     (markers or coordinates), ``reactions`` (C, D) and ``smoothing`` (acceleration or jerk);
-    ``reaction_bounds`` = |force| (N) and |moment| (N m) bounds of GR controls."""
+    ``reaction_bounds`` = |force| (N) and |moment| (N m) bounds of GR controls; ``measured``: loads
+    applied as measured even in C and D (e.g. a prescribed crutch load)."""
     import time as _time
 
     start = _time.perf_counter()
@@ -306,12 +314,17 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
     gr_nom = np.where(gr_kind == "f", scaling.nominal("force"), scaling.nominal("moment"))
     gr_bound = np.where(gr_kind == "f", reaction_bounds[0], reaction_bounds[1])
     n_gr = len(gr_labels)
+    load_of = [load.name for load in loads for _ in load.labels]
+    controlled = np.array([i for i, name in enumerate(load_of) if form.ground == "controls" and name not in measured],
+                          dtype=int)
     q_ref = ocp.node_parameter("q_ref", nq)
     gr_ref = ocp.node_parameter("gr_ref", n_gr)
     eps = ocp.parameter("eps", len(pelvis))
     m_ref = ocp.node_parameter("m_ref", 3 * len(reference.markers)) if form.tracks == "markers" else None
-    if form.ground == "controls":
-        ocp.control("gr", n_gr, lower=-gr_bound, upper=gr_bound, nominal=gr_nom, labels=gr_labels)
+    ctrl = controlled.tolist()
+    if ctrl:
+        ocp.control("gr", len(ctrl), lower=-gr_bound[ctrl], upper=gr_bound[ctrl], nominal=gr_nom[ctrl],
+                    labels=[gr_labels[i] for i in ctrl])
     if form.order == 1:
         ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": u["qdd"]})
     else:
@@ -352,7 +365,12 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
         return u["qdd"] if form.order == 1 else x["qdd"]
 
     def reactions(u: dict) -> Any:
-        return u["gr"] if form.ground == "controls" else gr_ref
+        if not ctrl:
+            return gr_ref
+        rows = [gr_ref[i] for i in range(n_gr)]
+        for j, i in enumerate(ctrl):
+            rows[i] = u["gr"][j]
+        return ca.vertcat(*rows)
 
     ocp.path_constraint(lambda x, u, t: pelvis_fn(x["q"], x["qd"], acc(x, u), reactions(u)) / eps, -1.0, 1.0,
                         name="pelvis_residuals")
@@ -362,7 +380,7 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
     s_len = scaling.factor("length")
     q_scale = ca.DM(1.0 / nom[0])
     smooth_scale = ca.DM(1.0 / (nom[2] if form.order == 1 else nom[3]))
-    gr_scale = ca.DM(1.0 / gr_nom)
+    gr_scale = ca.DM(1.0 / gr_nom[ctrl]) if ctrl else None
 
     def cost(x: dict, u: dict, t: Any) -> Any:
         if form.tracks == "markers":
@@ -371,16 +389,16 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
             track = ca.sumsqr(q_scale * (x["q"] - q_ref))
         smooth = ca.sumsqr(smooth_scale * (u["qdd"] if form.order == 1 else u["jerk"]))
         total = w["tracking"] * track + w["smoothing"] * smooth
-        if form.ground == "controls":
-            total = total + w["reactions"] * ca.sumsqr(gr_scale * (u["gr"] - gr_ref))
+        if ctrl:
+            total = total + w["reactions"] * ca.sumsqr(gr_scale * (u["gr"] - gr_ref[ctrl]))
         return scaling.time * total  # integral over scaled time
 
     ocp.integral(cost)
     ocp.build(ipopt=ipopt, expand=expand)
     problem = FormulationProblem(form, ocp, model, names, pelvis, actuated, markers, loads, evaluate_fn, scaling, w,
-                                 bound, _time.perf_counter() - start)
+                                 bound, controlled, _time.perf_counter() - start)
     problem.meta = {"n_intervals": n_intervals, "scheme": scheme, "error_bounds": list(error_bounds),
-                    "weights": w, "scaling": {"mass": scaling.mass, "length": scaling.length, "angle": scaling.angle,
+                    "weights": w, "measured_loads": list(measured), "scaling": {"mass": scaling.mass, "length": scaling.length, "angle": scaling.angle,
                                               "time": scaling.time}}
     return problem
 
@@ -393,8 +411,12 @@ def initial_guesses(problem: FormulationProblem, reference: TrialReference, *, s
                     ) -> dict[str, dict[str, np.ndarray]]:
     """The study's five guesses on the problem's mesh (see :func:`guess_set`)."""
     needed = [b.name for b in (*problem.ocp._states, *problem.ocp._controls)]  # noqa: SLF001
-    return guess_set(problem.model, reference, problem.ocp.n, needed, seed=seed, every=every, amplitudes=amplitudes,
-                     random_nodes=random_nodes)
+    out = guess_set(problem.model, reference, problem.ocp.n, needed, seed=seed, every=every, amplitudes=amplitudes,
+                    random_nodes=random_nodes)
+    if "gr" in needed:
+        for g in out.values():
+            g["gr"] = g["gr"][problem.controlled]
+    return out
 
 
 def guess_set(model: OsimModel, reference: TrialReference, n_intervals: int, needed: Sequence[str], *, seed: int = 0,
@@ -438,9 +460,10 @@ def guess_set(model: OsimModel, reference: TrialReference, n_intervals: int, nee
 
 
 def _reactions_of(problem: FormulationProblem, sol: Solution, reference: TrialReference) -> np.ndarray:
-    if problem.formulation.ground == "controls":
-        return sol.controls["gr"]
-    return reference.sample(sol.time)["gr"]
+    gr = reference.sample(sol.time)["gr"]
+    if problem.controlled.size:
+        gr[problem.controlled] = sol.controls["gr"]
+    return gr
 
 
 def _acc_of(problem: FormulationProblem, sol: Solution) -> np.ndarray:
@@ -497,9 +520,9 @@ def evaluate(problem: FormulationProblem, frame: pd.DataFrame, reference: TrialR
         "rmse_torque_nm": rmse(frame[[_moment_name(model, c) for c in problem.actuated]].to_numpy().T, data["torques"]),
     }
     labels = reference.reaction_labels
-    if problem.formulation.ground == "controls":
-        fsel = [i for i, lab in enumerate(labels) if lab.rsplit(".", 1)[1][0] == "f"]
-        msel = [i for i, lab in enumerate(labels) if lab.rsplit(".", 1)[1][0] == "m"]
+    if problem.controlled.size:
+        fsel = [i for i in problem.controlled if labels[i].rsplit(".", 1)[1][0] == "f"]
+        msel = [i for i in problem.controlled if labels[i].rsplit(".", 1)[1][0] == "m"]
         gr = frame[labels].to_numpy().T
         out["rmse_grf_n"] = rmse(gr[fsel], data["gr"][fsel])
         out["rmse_grm_nm"] = rmse(gr[msel], data["gr"][msel]) if msel else float("nan")
@@ -512,9 +535,10 @@ def evaluate(problem: FormulationProblem, frame: pd.DataFrame, reference: TrialR
 # ---- stage functions (behind the rules; settings = the study's config section) ----------------------
 
 
-def prepare_model(model: OsimModel, settings: Mapping[str, Any], *, crutches: bool, orthoses: bool) -> OsimModel:
+def prepare_model(model: OsimModel, settings: Mapping[str, Any], *, crutches: bool, orthoses: bool,
+                  crutch_poses: Mapping[str, tuple[np.ndarray, np.ndarray]] | None = None) -> OsimModel:
     """The study's model: ``settings['locked']`` coordinates locked (those the model has), then the
-    orthoses and crutches welded on when asked."""
+    orthoses and crutches (config pose, or ``crutch_poses``) welded on when asked."""
     from gaitflow.ocp.crutches import attach_rigid_bodies, crutch_bodies, orthosis_bodies
 
     out = model.with_locked([c for c in settings["locked"] if c in model.independent])
@@ -522,7 +546,7 @@ def prepare_model(model: OsimModel, settings: Mapping[str, Any], *, crutches: bo
     if orthoses:
         attachments += orthosis_bodies(settings["orthoses"])
     if crutches:
-        attachments += crutch_bodies(settings["crutches"])
+        attachments += crutch_bodies(settings["crutches"], crutch_poses)
     return attach_rigid_bodies(out, attachments) if attachments else out
 
 

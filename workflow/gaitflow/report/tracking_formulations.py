@@ -138,7 +138,7 @@ def plot_versus_experiment(rows: pd.DataFrame, runs: Mapping[str, tuple[pd.DataF
     for ax, col in zip(axes.flat, columns, strict=False):
         scale, unit = 1.0, ""
         if kind == "coordinates":
-            lin = col.startswith("pelvis_t")
+            lin = col in ("pelvis_tx", "pelvis_ty", "pelvis_tz")
             scale, unit = (100.0, "cm") if lin else (180 / np.pi, "deg")
         elif kind == "reactions":
             unit = "N" if ".f" in col else "N m"
