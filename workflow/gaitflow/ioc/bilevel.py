@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from gaitflow.errors import SolverError
 from gaitflow.ioc.inverse_kkt import simplex_lstsq
 from gaitflow.ioc.sharing import DirectSolution, DirectSolver
 
@@ -208,7 +209,7 @@ def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2,
         if best is None or sign * loss < sign * best[0]:
             best = (loss, w, sol)
     if best is None:
-        raise RuntimeError("bilevel: every grid solve failed")
+        raise SolverError(f"bilevel: every one of the {len(grid)} grid solves failed (status of the last: see the log)")
     report = {"grid_points": int(len(grid)), "grid_failed": evaluation.failed, "grid_wall_time_s": evaluation.wall_time_s,
               "wall_time_s": time.perf_counter() - start_time, "resolution": resolution, "n_starts": len(ranked),
               "status": best[2].status}

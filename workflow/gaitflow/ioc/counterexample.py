@@ -81,7 +81,7 @@ def plot_counterexample(table: pd.DataFrame, curve: dict[str, Any], path: str | 
         f = np.atleast_2d(f)
         return (f / f.sum(axis=1, keepdims=True)) @ corners
 
-    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 4.5))
+    fig, (ax, ax2) = plt.subplots(1, 2, figsize=(10, 5.5))
     ax.fill(*corners.T, color="0.95", edgecolor="0.3")
     for c, name in zip(corners, ("f_1 = 1", "f_2 = 1", "f_3 = 1")):
         ax.annotate(name, c, textcoords="offset points", xytext=(0, -12 if c[1] == 0 else 5), ha="center")
@@ -95,7 +95,8 @@ def plot_counterexample(table: pd.DataFrame, curve: dict[str, Any], path: str | 
                 label=f"{row['method']}: w = ({row['w_1']:.2f}, {row['w_2']:.2f}), d = {row['distance']:.3f}")
     ax.set_aspect("equal")
     ax.axis("off")
-    ax.legend(loc="upper left", fontsize=7, bbox_to_anchor=(-0.05, 1.12))
+    ax.legend(loc="upper center", fontsize=7, bbox_to_anchor=(0.5, 0.0), ncol=1, frameon=False)
+    ax.set_title("force simplex f_1 + f_2 + f_3 = 1 (A f = tau)")
     dist = np.linalg.norm(curve["forces"] - F_STAR, axis=1)
     ax2.plot(curve["w_1"], dist, "k-")
     for _, row in table.iterrows():
