@@ -93,7 +93,7 @@ def aioc_settings(*sections):
     """The study settings a job uses: ``sections`` plus the synthetic task (not its iteration
     counts or initialisations, which reach the jobs that use them as their own params)."""
     cfg = aioc_config()
-    out = {k: cfg[k] for k in ("n_intervals", "surrogates", "tracking", *sections)}
+    out = {k: cfg[k] for k in ("n_intervals", "max_iter", "surrogates", "tracking", *sections)}
     if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
         out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in ("max_iterations", "initial_weights")}
     if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights

@@ -374,6 +374,7 @@ properties:
         properties:
           enabled: {type: boolean, default: true}
           n_intervals: {type: integer, minimum: 2, default: 14, description: "mesh intervals (15 nodes)"}
+          max_iter: {type: integer, minimum: 1, default: 1000, description: "IPOPT iterations per inner solve (a stalled solve is recorded and retried)"}
           cohort:
             description: "synthetic participants (sheet ids) run by IOC and GA; null = every synthetic adaptive_ioc subject"
             type: [array, "null"]

@@ -30,7 +30,7 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 
-__all__ = ["AdaptiveIOCResult", "InnerProblem", "InnerResult", "WeightUpdate", "run_adaptive_ioc"]
+__all__ = ["AdaptiveIOCResult", "InnerProblem", "InnerResult", "WeightUpdate", "eta_grid_search", "run_adaptive_ioc"]
 
 log = logging.getLogger("gaitflow.ioc.adaptive")
 
@@ -203,4 +203,3 @@ def eta_grid_search(inner: InnerProblem, initial_weights: Sequence[float], start
     return pd.DataFrame(rows).sort_values("final_weight_error", kind="stable").reset_index(drop=True)
 
 
-__all__ += ["eta_grid_search"]

@@ -12,14 +12,14 @@ from __future__ import annotations
 
 import logging
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-__all__ = ["GAResult", "run_genetic"]
+__all__ = ["Evaluation", "GAResult", "gait_fitness", "run_genetic"]
 
 log = logging.getLogger("gaitflow.ioc.genetic")
 
@@ -114,4 +114,3 @@ def gait_fitness(predict: Callable[[np.ndarray, bool], Any], errors: Callable[[A
     return evaluate
 
 
-__all__ += ["Evaluation", "gait_fitness"]

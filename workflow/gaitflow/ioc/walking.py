@@ -398,9 +398,9 @@ def read_reference_table(problem: GaitProblem2D, table: pd.DataFrame) -> tuple[d
         raise DataError(f"reference table has no columns {missing[:5]}", column=missing[0])
     ref = {"q": table[[f"ref.{c}" for c in coords]].to_numpy().T,
            "grf": table[[f"ref.grf_{s}.f{a}" for s in ("l", "r") for a in "xyz"]].to_numpy().T}
-    labels = problem.ocp
+    ocp = problem.ocp
     guess: dict[str, np.ndarray] = {}
-    for block in (*labels._states, *labels._controls):  # the OCP's declared blocks and their labels
+    for block in (*ocp._states, *ocp._controls):  # the OCP's declared blocks and their labels
         guess[block.name] = table[block.labels].to_numpy().T
     return ref, guess
 
@@ -474,7 +474,8 @@ def stage_participant(kind: str, inputs: Mapping[str, str], subject: Mapping[str
                                        surrogate_order=settings["surrogates"]["order"])
     ioc = build_walking_ioc(participant.model, participant.contacts, participant.muscles, participant.surrogates,
                             task, n_intervals=int(settings["n_intervals"]), w_k=float(settings["tracking"]["w_k"]),
-                            w_f=float(settings["tracking"]["w_f"]), ipopt=settings.get("ipopt"))
+                            w_f=float(settings["tracking"]["w_f"]),
+                            ipopt={"ipopt.max_iter": int(settings.get("max_iter", 1000))})
     return participant, ioc
 
 

@@ -58,6 +58,11 @@ def _row(participant: str, method: str, data: str, meta: Mapping[str, Any]) -> d
     for i, w in enumerate(WEIGHTS):
         row[f"true_{w}"] = float(truth[i]) if truth else np.nan
         row[w] = float(meta["weights"][i])
+    if truth:
+        w = np.array([row[k] for k in WEIGHTS])
+        row["weight_error"] = float(np.linalg.norm(w - np.asarray(truth)) / np.linalg.norm(truth))
+    else:
+        row["weight_error"] = np.nan
     errors = meta.get("errors") or {}
     for s in SIGNALS:
         row[f"rmse_{s}"] = errors.get(f"rmse_{s}", np.nan)
@@ -110,7 +115,8 @@ def summary_table(comparison: pd.DataFrame) -> pd.DataFrame:
     ga = cohort[cohort["method"] == "GA"].set_index("participant")
     common = ioc.index.intersection(ga.index)
     rows = []
-    for q in (*(f"rmse_{s}" for s in SIGNALS), *(f"r_{s}" for s in SIGNALS), "rmse_sum", "dc_solves", "wall_s"):
+    for q in ("weight_error", *(f"rmse_{s}" for s in SIGNALS), *(f"r_{s}" for s in SIGNALS), "rmse_sum", "dc_solves",
+              "wall_s"):
         a, b = ioc.loc[common, q].astype(float), ga.loc[common, q].astype(float)
         p = np.nan
         diff = (a - b).dropna()
