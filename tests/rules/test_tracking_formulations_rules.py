@@ -100,7 +100,7 @@ def test_one_formulation_on_a_short_window_then_the_table(workflow_copy: Workflo
                 meta["pelvis_residual_ratio_max"] = 3.0  # IPOPT's word alone does not count
             units = read_parquet(wf.root / f"{OUT}/D1_{tol}_{guess}.parquet")[1]["units"]
             write_parquet(wf.root / f"{OUT}/{form}_{tol}_{guess}.parquet", table, units=units, metadata=meta)
-    wf.snakemake("--allowed-rules", "tracking_formulations_table", f"{OUT}/table_formulations.csv")
+    wf.snakemake(f"{OUT}/table_formulations.csv", "--allowed-rules", "tracking_formulations_table")
     out = pd.read_csv(wf.root / f"{OUT}/table_formulations.csv", dtype=str)
     assert list(out.columns) == ["formulation", "tolerance", "converged", "of_guesses", "iterations_mean",
                                  "iterations_sd", "time_s_mean", "time_s_sd", "same_solution", "rmse_marker_cm",
