@@ -179,7 +179,6 @@ class DirectSolver:
         self.n_zf, self.n_gf = int(zf.numel()), int(gf.numel())
         self.n_z = self.n_zf * n_t
         lam = ca.SX.sym("lam", self.n_gf)
-        frame = ca.Function("frame", [zf, w, p], [objf, gf])
         self._f_phi = ca.Function("frame_phi", [zf, p], [phif]).map(n_t)
         self._f_grad_phi = ca.Function("frame_grad_phi", [zf, p], [ca.jacobian(phif, zf)]).map(n_t)
         self._f_jac_g = ca.Function("frame_jac_g", [zf, p], [ca.jacobian(gf, zf)]).map(n_t)
@@ -197,13 +196,43 @@ class DirectSolver:
         self.lbx = np.hstack([np.zeros((n_t, n_m)), *[v[:, None] for v in lbx_e]]).ravel()
         self.ubx = np.hstack([np.ones((n_t, n_m)), *[v[:, None] for v in ubx_e]]).ravel()
         self.x0 = np.hstack([np.full((n_t, n_m), 0.5), *[v[:, None] for v in x0_e]]).ravel()
+        # The NLP over all frames: its functions and derivatives are the per-frame SX functions
+        # (derivatives taken once, on one frame) mapped over the frames, with the block-diagonal
+        # Jacobian and Hessian assembled from the mapped blocks. Expanding the mapped NLP into one
+        # SX graph and differentiating that instead costs ~n_zf sweeps over all n_t frames (tens
+        # of seconds at 100 frames x 35 muscles) for the same matrices.
+        lam_f = ca.SX.sym("lam_f")
+        frame_grad_f = ca.Function("frame_grad_f", [zf, w, p], [objf, ca.gradient(objf, zf)])
+        frame_jac_g = ca.Function("frame_jac_g_full", [zf, p], [gf, ca.jacobian(gf, zf)])
+        frame_hess_l = ca.Function("frame_hess_l", [zf, w, lam_f, lam, p],
+                                   [ca.triu(ca.hessian(lam_f * objf + ca.dot(lam, gf), zf)[0])])
         zz = ca.MX.sym("z", self.n_z)
         ww = ca.MX.sym("w", self.n_k)
-        obj_row, g_all = frame.map(n_t)(ca.reshape(zz, self.n_zf, n_t), ca.repmat(ww, 1, n_t), self._params)
+        lf = ca.MX.sym("lam_f")
+        lg = ca.MX.sym("lam_g", self.n_gf * n_t)
+        zt, wt = ca.reshape(zz, self.n_zf, n_t), ca.repmat(ww, 1, n_t)
+        obj_row = ca.Function("frame_f", [zf, w, p], [objf]).map(n_t)(zt, wt, self._params)
+        g_all = self._f_g(zt, self._params)
+        f_row, grad_all = frame_grad_f.map(n_t)(zt, wt, self._params)
+        g_map, jac_all = frame_jac_g.map(n_t)(zt, self._params)
+        hess_all = frame_hess_l.map(n_t)(zt, wt, ca.repmat(lf, 1, n_t), ca.reshape(lg, self.n_gf, n_t), self._params)
+        def diag(blocks: Any, one: Any) -> Any:
+            """The block-diagonal matrix of the mapped blocks [B_0 B_1 ...] (each of sparsity
+            ``one``): column-major, its nonzeros are those of the concatenation, in order."""
+            assert blocks.sparsity() == ca.horzcat(*[one] * n_t)
+            return ca.sparsity_cast(blocks, ca.diagcat(*[one] * n_t))
+
+        nlp_opts = {
+            "grad_f": ca.Function("nlp_grad_f", [zz, ww], [ca.sum2(f_row), ca.vec(grad_all)],
+                                  ["x", "p"], ["f", "grad_f_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [zz, ww], [ca.vec(g_map), diag(jac_all, frame_jac_g.sparsity_out(1))], ["x", "p"], ["g", "jac_g_x"]),
+            "hess_lag": ca.Function("nlp_hess_l", [zz, ww, lf, lg], [diag(hess_all, frame_hess_l.sparsity_out(0))],
+                                    ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
+        }
         opts = {**DEFAULT_IPOPT, **dict(ipopt or {})}
         self.solver = ca.nlpsol("force_sharing", "ipopt", {"x": zz, "p": ww, "f": ca.sum2(obj_row),
                                                            "g": ca.vec(g_all)},
-                                {"ipopt": opts, "print_time": False, "error_on_fail": False, "expand": True})
+                                {"ipopt": opts, "print_time": False, "error_on_fail": False, **nlp_opts})
         self._last: DirectSolution | None = None
 
     def _frames(self, z: np.ndarray) -> np.ndarray:
