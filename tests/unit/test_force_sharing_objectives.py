@@ -85,6 +85,25 @@ def test_direct_solve_is_feasible_and_optimal(weights):
     assert checked > 0
 
 
+def test_zero_weight_max_terms_left_out_give_the_full_problem_solution():
+    """solve() leaves out the epigraph rows of max terms of weight 0 (they constrain only their
+    own epigraph variable): the forces equal those of the full problem with every row, and the
+    epigraph variables put back sit at max_i g_i (feasible, rows with multiplier 0)."""
+    d = random_frames(n_t=6, n_j=2, n_m=12)
+    terms = normalised(candidate_objectives(d), objective_scales(d, candidate_objectives(d)))
+    solver = DirectSolver(d, terms, {"tol": 1e-10})
+    w = weight_vector({"w5": 0.22, "w6": 0.18, "w10": 0.05, "w13": 0.33, "w14": 0.22})  # no max term
+    sol = solver.solve(w)
+    full, rows = solver._nlp(tuple(solver._max_rows))  # every row: the problem as written
+    assert rows.all()
+    out = full(x0=solver.x0, p=w / w.sum(), lbx=solver.lbx, ubx=solver.ubx, lbg=solver.lbg, ubg=solver.ubg)
+    assert sol.success and full.stats()["success"]
+    np.testing.assert_allclose(sol.forces, solver.forces_of(np.asarray(out["x"]).ravel()), atol=1e-6 * d.f0.max())
+    assert sol.constraint_violation < 1e-8
+    s4 = sol.z.reshape(d.n_frames, -1)[:, d.n_muscles + solver._extra_terms.index(3)]
+    np.testing.assert_allclose(s4, terms[3].inner(sol.forces), rtol=1e-12)
+
+
 def test_infeasible_frames_are_found():
     d = random_frames(n_t=5)
     torques = d.torques.copy()

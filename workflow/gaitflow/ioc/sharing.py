@@ -135,12 +135,15 @@ class DirectSolver:
         ubx_e: list[np.ndarray] = []
         x0_e: list[np.ndarray] = []
         self._extra_terms: list[int] = []
+        self._max_rows: dict[int, np.ndarray] = {}  # term -> its epigraph rows within a frame's g
         for k, term in enumerate(self.terms):
             a_k, b_k = take(n_m), take(n_m)
             g = a_k * x + b_k
             if term.kind == "max":
                 sv = ca.SX.sym(f"s{k}")
                 extras.append(sv)
+                start_row = sum(int(part.numel()) for part in g_parts)
+                self._max_rows[k] = np.arange(start_row, start_row + n_m)
                 g_parts.append(g - sv)
                 lbg_f.append(np.full(n_m, -np.inf))
                 ubg_f.append(np.zeros(n_m))
@@ -196,12 +199,42 @@ class DirectSolver:
         self.lbx = np.hstack([np.zeros((n_t, n_m)), *[v[:, None] for v in lbx_e]]).ravel()
         self.ubx = np.hstack([np.ones((n_t, n_m)), *[v[:, None] for v in ubx_e]]).ravel()
         self.x0 = np.hstack([np.full((n_t, n_m), 0.5), *[v[:, None] for v in x0_e]]).ravel()
-        # The NLP over all frames: its functions and derivatives are the per-frame SX functions
-        # (derivatives taken once, on one frame) mapped over the frames, with the block-diagonal
-        # Jacobian and Hessian assembled from the mapped blocks. Expanding the mapped NLP into one
-        # SX graph and differentiating that instead costs ~n_zf sweeps over all n_t frames (tens
-        # of seconds at 100 frames x 35 muscles) for the same matrices.
+        self._sym = {"zf": zf, "w": w, "p": p, "gf": gf, "objf": objf}
+        self._ipopt = {**DEFAULT_IPOPT, **dict(ipopt or {})}
+        self._nlps: dict[tuple[int, ...], tuple[Any, np.ndarray]] = {}
+        self.solver: Any = None  # the casadi nlpsol of the last solve (for its stats())
+        self._last: DirectSolution | None = None
+
+    def _nlp(self, max_terms: tuple[int, ...]) -> tuple[Any, np.ndarray]:
+        """The IPOPT solver of the problem with the epigraph rows of the max terms ``max_terms``
+        only, and the mask of its rows in the full g (built on first use, then cached).
+
+        A max term of weight 0 contributes nothing to the objective and its epigraph rows
+        constrain only its own epigraph variable, so leaving them out changes neither the
+        forces nor the other variables; :meth:`solve` puts the left-out epigraph variables at
+        their value (max_i g_i, rows active with multiplier 0, a KKT point of the full problem).
+        They are 3 n_m of the ~3 n_m + 12 rows of a frame and most of IPOPT's linear algebra.
+
+        The NLP over all frames: its functions and derivatives are the per-frame SX functions
+        (derivatives taken once, on one frame) mapped over the frames, with the block-diagonal
+        Jacobian and Hessian assembled from the mapped blocks. Expanding the mapped NLP into one
+        SX graph and differentiating that instead costs ~n_zf sweeps over all n_t frames (tens
+        of seconds at 100 frames x 35 muscles) for the same matrices."""
+        import casadi as ca
+
+        if max_terms in self._nlps:
+            return self._nlps[max_terms]
+        n_t = self.n_t
+        zf, w, p, objf = self._sym["zf"], self._sym["w"], self._sym["p"], self._sym["objf"]
+        keep = np.ones(self.n_gf, dtype=bool)
+        for k, rows in self._max_rows.items():
+            if k not in max_terms:
+                keep[rows] = False
+        gf = self._sym["gf"][np.flatnonzero(keep).tolist()]
+        n_gf = int(keep.sum())
+        lam = ca.SX.sym("lam", n_gf)
         lam_f = ca.SX.sym("lam_f")
+        frame_g = ca.Function("frame_g_kept", [zf, p], [gf])
         frame_grad_f = ca.Function("frame_grad_f", [zf, w, p], [objf, ca.gradient(objf, zf)])
         frame_jac_g = ca.Function("frame_jac_g_full", [zf, p], [gf, ca.jacobian(gf, zf)])
         frame_hess_l = ca.Function("frame_hess_l", [zf, w, lam_f, lam, p],
@@ -209,13 +242,14 @@ class DirectSolver:
         zz = ca.MX.sym("z", self.n_z)
         ww = ca.MX.sym("w", self.n_k)
         lf = ca.MX.sym("lam_f")
-        lg = ca.MX.sym("lam_g", self.n_gf * n_t)
+        lg = ca.MX.sym("lam_g", n_gf * n_t)
         zt, wt = ca.reshape(zz, self.n_zf, n_t), ca.repmat(ww, 1, n_t)
         obj_row = ca.Function("frame_f", [zf, w, p], [objf]).map(n_t)(zt, wt, self._params)
-        g_all = self._f_g(zt, self._params)
+        g_all = frame_g.map(n_t)(zt, self._params)
         f_row, grad_all = frame_grad_f.map(n_t)(zt, wt, self._params)
         g_map, jac_all = frame_jac_g.map(n_t)(zt, self._params)
-        hess_all = frame_hess_l.map(n_t)(zt, wt, ca.repmat(lf, 1, n_t), ca.reshape(lg, self.n_gf, n_t), self._params)
+        hess_all = frame_hess_l.map(n_t)(zt, wt, ca.repmat(lf, 1, n_t), ca.reshape(lg, n_gf, n_t), self._params)
+
         def diag(blocks: Any, one: Any) -> Any:
             """The block-diagonal matrix of the mapped blocks [B_0 B_1 ...] (each of sparsity
             ``one``): column-major, its nonzeros are those of the concatenation, in order."""
@@ -225,15 +259,15 @@ class DirectSolver:
         nlp_opts = {
             "grad_f": ca.Function("nlp_grad_f", [zz, ww], [ca.sum2(f_row), ca.vec(grad_all)],
                                   ["x", "p"], ["f", "grad_f_x"]),
-            "jac_g": ca.Function("nlp_jac_g", [zz, ww], [ca.vec(g_map), diag(jac_all, frame_jac_g.sparsity_out(1))], ["x", "p"], ["g", "jac_g_x"]),
+            "jac_g": ca.Function("nlp_jac_g", [zz, ww], [ca.vec(g_map), diag(jac_all, frame_jac_g.sparsity_out(1))],
+                                 ["x", "p"], ["g", "jac_g_x"]),
             "hess_lag": ca.Function("nlp_hess_l", [zz, ww, lf, lg], [diag(hess_all, frame_hess_l.sparsity_out(0))],
                                     ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"]),
         }
-        opts = {**DEFAULT_IPOPT, **dict(ipopt or {})}
-        self.solver = ca.nlpsol("force_sharing", "ipopt", {"x": zz, "p": ww, "f": ca.sum2(obj_row),
-                                                           "g": ca.vec(g_all)},
-                                {"ipopt": opts, "print_time": False, "error_on_fail": False, **nlp_opts})
-        self._last: DirectSolution | None = None
+        solver = ca.nlpsol("force_sharing", "ipopt", {"x": zz, "p": ww, "f": ca.sum2(obj_row), "g": ca.vec(g_all)},
+                           {"ipopt": self._ipopt, "print_time": False, "error_on_fail": False, **nlp_opts})
+        self._nlps[max_terms] = (solver, np.tile(keep, n_t))
+        return self._nlps[max_terms]
 
     def _frames(self, z: np.ndarray) -> np.ndarray:
         return np.asarray(z, dtype=float).reshape(self.n_t, self.n_zf).T
@@ -286,22 +320,40 @@ class DirectSolver:
         if w.shape != (self.n_k,) or np.any(w < 0) or w.sum() <= 0:
             raise DataError(f"weights must be {self.n_k} non-negative numbers, not all zero; got {w}", key="weights")
         w = w / w.sum()
-        args: dict[str, Any] = {"p": w, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg, "ubg": self.ubg}
+        start = time.perf_counter()
+        solver, rows = self._nlp(tuple(k for k in self._max_rows if w[k] > 0))
+        self.solver = solver
+        nlp_build = time.perf_counter() - start
+        start = time.perf_counter()
+        args: dict[str, Any] = {"p": w, "lbx": self.lbx, "ubx": self.ubx, "lbg": self.lbg[rows],
+                                "ubg": self.ubg[rows]}
         if warm is not None:
-            args.update(x0=warm.z, lam_g0=warm.lam_g, lam_x0=warm.lam_x)
+            args.update(x0=warm.z, lam_g0=warm.lam_g[rows], lam_x0=warm.lam_x)
         else:
             args["x0"] = self.x0
-        start = time.perf_counter()
-        out = self.solver(**args)
+        out = solver(**args)
         wall = time.perf_counter() - start
-        stats = self.solver.stats()
+        stats = solver.stats()
         z = np.asarray(out["x"]).ravel()
-        g = np.asarray(out["g"]).ravel()
+        lam_g = np.zeros(len(self.lbg))
+        lam_g[rows] = np.asarray(out["lam_g"]).ravel()
+        lam_x = np.asarray(out["lam_x"]).ravel()
+        dropped = [k for k in self._max_rows if not w[k] > 0]
+        if dropped:  # left-out epigraph variables at their value (see _nlp)
+            zt = z.reshape(self.n_t, self.n_zf)
+            lx = lam_x.reshape(self.n_t, self.n_zf)
+            forces = self.forces_of(z)
+            for k in dropped:
+                col = self.n_m + self._extra_terms.index(k)
+                zt[:, col] = self.terms[k].inner(forces)
+                lx[:, col] = 0.0
+        g = self._g(z)
         viol = float(np.max(np.concatenate([np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0), [0.0]])))
-        sol = DirectSolution(forces=self.forces_of(z), z=z, lam_g=np.asarray(out["lam_g"]).ravel(),
-                             lam_x=np.asarray(out["lam_x"]).ravel(), status=str(stats.get("return_status")),
+        sol = DirectSolution(forces=self.forces_of(z), z=z, lam_g=lam_g,
+                             lam_x=lam_x, status=str(stats.get("return_status")),
                              success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
-                             wall_time_s=wall, objective=float(out["f"]), constraint_violation=viol)
+                             wall_time_s=wall, objective=float(out["f"]), constraint_violation=viol,
+                             report={"nlp_build_s": nlp_build})
         self._last = sol
         return sol
 
