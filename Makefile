@@ -39,8 +39,9 @@ bench: setup-test
 # OpenSim Moco's example2DWalking (track, then predict) beside gaitflow's equivalents, same mesh.
 # Long: Moco's prediction takes tens of minutes on 2 cores. N=25 mesh intervals by default.
 N_INTERVALS ?= 25
+MOCO_TIMEOUT ?= 5400
 bench-moco: setup-test
-	$(BIN)/python -m tests.benchmarks.moco_comparison --n-intervals $(N_INTERVALS)
+	$(BIN)/python -m tests.benchmarks.moco_comparison --n-intervals $(N_INTERVALS) --moco-timeout $(MOCO_TIMEOUT)
 
 clean:
 	rm -rf results logs benchmarks .snakemake
