@@ -126,15 +126,21 @@ def main() -> None:
          "objective": chain.predict_solution.report.objective, "status": chain.predict_solution.report.status,
          "note": "build + solve, warm from the muscle-driven tracking"},
     ]
+    def write(records: list[dict]) -> None:  # after every stage: a stopped run keeps what it measured
+        (OUT / "moco_comparison.json").write_text(json.dumps(records, indent=1))
+
+    write(ours)
+    print(json.dumps(ours), flush=True)
     moco_track = run_moco("track", n, workdir, args.moco_timeout)
     print(moco_track, flush=True)
+    write([moco_track, *ours])
     guess = workdir / "moco_track.sto"
     moco_predict = run_moco("predict", n, workdir, args.moco_timeout, guess if guess.exists() else None)
     print(moco_predict, flush=True)
     for record, moco in zip(ours, (moco_track, moco_predict), strict=True):
         record["speedup_vs_moco"] = moco["wall_s"] / record["wall_s"] if moco.get("iterations") is not None else None
     records = [moco_track, ours[0], moco_predict, ours[1]]
-    (OUT / "moco_comparison.json").write_text(json.dumps(records, indent=1))
+    write(records)
     if (workdir / "moco_predict.sto").exists():
         table = chain.predict.solution_table(chain.predict_solution)
         weight = chain.model.total_mass * 9.80665
