@@ -139,6 +139,8 @@ def main() -> None:
     print(moco_predict, flush=True)
     for record, moco in zip(ours, (moco_track, moco_predict), strict=True):
         record["speedup_vs_moco"] = moco["wall_s"] / record["wall_s"] if moco.get("iterations") is not None else None
+        if str(moco["status"]).startswith("timeout"):  # Moco stopped unfinished: a lower bound
+            record["speedup_vs_moco_at_least"] = moco["wall_s"] / record["wall_s"]
     records = [moco_track, ours[0], moco_predict, ours[1]]
     write(records)
     if (workdir / "moco_predict.sto").exists():
