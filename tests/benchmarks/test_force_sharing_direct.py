@@ -3,14 +3,23 @@ size) -> results/benchmarks/force_sharing_direct.csv: build time, cold and warm 
 IPOPT iterations for the stance and swing synthetic weights, and one KKT sensitivity (wall times,
 and process CPU times in the *_cpu_s columns: the machine may be shared).
 
-Measured (2 cores loaded ~4x by other jobs, so wall ~ 2x CPU; stance weights):
-before the fix (one expanded SX graph of all frames, differentiated whole by nlpsol): build
-19.8 s wall / 9.7 s CPU, cold solve 7.1 s / 3.4 s CPU (27 iterations), warm 3.1 s / 1.5 s CPU
-(12 iterations). After (per-frame derivative functions mapped over the frames, block-diagonal
-Jacobian and Hessian handed to IPOPT): build BUILD_AFTER, cold COLD_AFTER, warm WARM_AFTER. The
-KKT system was block-diagonal per frame before and after (Hessian 359, Jacobian 674 non-zeros
-per frame); what remains of a solve is IPOPT's own work (MUMPS on a 4700-variable, 11800-row
-problem: ~60-110 ms CPU per iteration here), not the casadi functions (~0.5 s CPU per solve)."""
+Measured the same hour (2 cores loaded ~4x by other jobs, so wall ~ 2x CPU), wall / CPU:
+
+- before (nlpsol expanding the mapped NLP into one SX graph of all frames and differentiating it
+  whole; every max-term epigraph row in every solve): build 26.2 s / 12.6 s; stance cold 9.2 s /
+  4.4 s (27 IPOPT iterations), warm 3.6 s / 1.7 s (12); swing cold 6.5 s / 3.2 s (23), warm
+  3.6 s / 1.8 s (14).
+- after (per-frame derivative functions mapped over the frames, block-diagonal Jacobian and
+  Hessian given to IPOPT; epigraph rows of zero-weight max terms left out): build 0.64 s /
+  0.34 s, plus 0.8 s wall for the NLP of each new set of weighted max terms (nlp_build_s, in the
+  first solve's CPU time); stance cold 2.4 s / 1.5 s (20), warm 1.3 s / 0.64 s (11); swing (one
+  max term weighted, w12) cold 5.8 s / 3.3 s (24), warm 3.3 s / 1.7 s (13).
+
+The KKT system was block-diagonal per frame before and after (Hessian 359, Jacobian 674
+non-zeros per frame). What remains is IPOPT's own linear algebra (MUMPS): ~1.4 ms CPU per frame
+and iteration with the 3 x 35 max-term epigraph rows, ~0.35 ms without them; casadi's function
+evaluations are ~0.3-0.5 s CPU of a solve. ``mu_strategy: monotone`` halves a solve again but at
+the same ``tol`` stops ~0.1 N from the adaptive solution (final barrier parameter ~tol/10)."""
 
 from __future__ import annotations
 

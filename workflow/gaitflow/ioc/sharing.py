@@ -11,7 +11,11 @@ variables, per frame t, are
 - ``s_kt`` for every max term (epigraph: ``g_kti <= s_kt``, objective ``w_k s_kt``),
 
 with the torque constraints ``A_t (f_min,t + D_t x_t) = tau_t``. The weights w are an NLP
-parameter: the problem is built once and re-solved (warm) for every w of an IOC search.
+parameter: the problem is built once and re-solved (warm) for every w of an IOC search (one
+NLP per set of max terms with non-zero weight: the epigraph rows of a zero-weight max term
+are left out, exactly, see :meth:`DirectSolver._nlp`; they are most of IPOPT's work). The
+derivatives are taken on one frame and mapped over the frames (block-diagonal Jacobian and
+Hessian given to IPOPT), never by differentiating the expanded all-frames graph.
 
 Sensitivity: at a solution with multipliers, for the active set (equalities, active epigraph
 rows, active bounds) the KKT conditions ``sum_k w_k grad Phi_k + C^T lambda = 0, C z = c`` are
