@@ -48,6 +48,8 @@ def test_one_job_per_participant_and_method(small_workflow: Workflow) -> None:
 def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) -> None:
     root = small_workflow.root
     (root / "config/small.yaml").write_text(SMALL)
+    # two invocations (each within the runner's timeout): the reference chain, then the IOC job
+    small_workflow.snakemake("results/ioc/adaptive_ioc/synthetic/reference.parquet", "--configfile", "config/small.yaml")
     target = "results/ioc/adaptive_ioc/synthetic/ioc_mixed.parquet"
     small_workflow.snakemake(target, "--configfile", "config/small.yaml")
     log, meta = read_parquet(root / target)
