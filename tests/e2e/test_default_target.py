@@ -19,7 +19,9 @@ def test_default_target_schedules_every_recorded_subject(workflow_copy: Workflow
         ("tracking_formulations", "rajagopal_walk"),
     ]
     # synthetic participants have no recorded trial: a scaled model, nothing from data
-    synthetic = sorted({rule for rule, w in jobs if w.get("subject", "").startswith(("p0", "p1"))})
+    # (the adaptive_ioc study's own jobs generate their gait by prediction)
+    generated = {"adaptive_ioc_reference", "adaptive_ioc_run", "adaptive_ioc_ga"}
+    synthetic = sorted({rule for rule, w in jobs if w.get("subject", "").startswith(("p0", "p1"))} - generated)
     assert synthetic == ["scale_model"]
     models = sorted(w["subject"] for rule, w in jobs if rule == "scale_model" and w["study"] == "adaptive_ioc")
     assert models == sorted(["subject01", *(f"p{i:02d}" for i in range(1, 11))])
