@@ -35,7 +35,8 @@ def run_copy(finished_run: Path, tmp_path: Path) -> Workflow:
 
 
 def _subjects(jobs: list[tuple[str, dict[str, str]]]) -> list[tuple[str, str, str]]:
-    return sorted((rule, w.get("study", ""), w.get("subject", "")) for rule, w in jobs)
+    # the target rule itself reruns whenever any of its inputs does: not a subject's job
+    return sorted((rule, w.get("study", ""), w.get("subject", "")) for rule, w in jobs if rule != "subject_stages")
 
 
 def test_finished_run_schedules_nothing(run_copy: Workflow) -> None:
