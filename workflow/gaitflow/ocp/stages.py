@@ -38,6 +38,19 @@ def solution_units(table_columns: list[str], model) -> dict[str, str]:  # noqa: 
     return units
 
 
+def _solve_tracking(problem, reference: Mapping[str, np.ndarray], settings: Mapping[str, Any],  # noqa: ANN001
+                    build_s: float, pelvis_residual_max) -> tuple[Any, dict[str, Any]]:  # noqa: ANN001
+    """Solve a built tracking problem from the reference guess: its table and the solver report
+    with the build time, the largest pelvis residual and the coordinate RMS errors (rad, m)."""
+    solution = problem.ocp.solve(problem.parameters(reference, dict(settings["weights"])), problem.guess(reference))
+    table = problem.solution_table(solution)
+    rms = np.sqrt(np.mean((solution.states["q"] - reference["q"]) ** 2, axis=1))
+    report = solution.report.as_dict()
+    report.update({"build_s": build_s, "pelvis_residual_max": pelvis_residual_max(solution),
+                   "coordinate_rms": dict(zip(problem.coordinates, map(float, rms), strict=True))})
+    return table, report
+
+
 def run_track_2d(model_path: str | Path, coordinates_path: str | Path, grf_path: str | Path,
                  loads_path: str | Path, settings: Mapping[str, Any]) -> StageTable:
     """Torque-driven tracking of the 2D reference; the solver report goes into the metadata
@@ -52,12 +65,7 @@ def run_track_2d(model_path: str | Path, coordinates_path: str | Path, grf_path:
                              final_time=final_time, optimal_torque=float(settings["optimal_torque"]))
     build_s = time.perf_counter() - start
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
-    solution = problem.ocp.solve(problem.parameters(reference, dict(settings["weights"])), problem.guess(reference))
-    table = problem.solution_table(solution)
-    rms = np.sqrt(np.mean((solution.states["q"] - reference["q"]) ** 2, axis=1))
-    report = solution.report.as_dict()
-    report.update({"build_s": build_s, "pelvis_residual_max": 0.0,
-                   "coordinate_rms": dict(zip(problem.coordinates, map(float, rms), strict=True))})
+    table, report = _solve_tracking(problem, reference, settings, build_s, pelvis_residual_max=lambda sol: 0.0)
     meta = {"stage": "collocation", "problem": "track_2d", "stage_version": STAGE_VERSIONS["collocation"],
             "config": {"track_2d": dict(settings)}, "solver": report,
             "note": "pelvis residuals are constrained to zero (pelvis unactuated)"}
@@ -114,13 +122,8 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], coordi
                              residual_moment=float(settings["residual_moment_nm"]))
     build_s = time.perf_counter() - clock
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
-    solution = problem.ocp.solve(problem.parameters(reference, dict(settings["weights"])), problem.guess(reference))
-    table = problem.solution_table(solution)
-    rms = np.sqrt(np.mean((solution.states["q"] - reference["q"]) ** 2, axis=1))
-    report = solution.report.as_dict()
-    report.update({"build_s": build_s,
-                   "pelvis_residual_max": float(np.abs(solution.controls["residual"]).max()),
-                   "coordinate_rms": dict(zip(problem.coordinates, map(float, rms), strict=True))})
+    table, report = _solve_tracking(problem, reference, settings, build_s,
+                                    pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
     meta = {"stage": "collocation", "problem": "track_3d", "stage_version": STAGE_VERSIONS["collocation"],
             "config": {"track_3d": dict(settings)}, "solver": report,
             "note": "pelvis residual forces/moments are bounded controls (N, N m)"}
