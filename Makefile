@@ -30,8 +30,11 @@ setup-test: $(VENV)/.stamp-test
 run: setup
 	$(BIN)/snakemake --profile profiles/default --cores $(CORES)
 
+# Two workers, a test file per worker at a time (module fixtures such as the caching tests'
+# finished run are built once).
+TEST_WORKERS ?= 2
 test: setup-test
-	$(BIN)/python -m pytest tests --ignore=tests/benchmarks
+	$(BIN)/python -m pytest tests --ignore=tests/benchmarks -n $(TEST_WORKERS) --dist loadfile
 
 bench: setup-test
 	$(BIN)/python -m pytest tests/benchmarks -q -s

@@ -10,7 +10,7 @@
 AIOC_RESULTS = "results/ioc/adaptive_ioc"
 AIOC_DATA = "data/opensim_moco_2d_walking"
 AIOC_FIGURES = ("fig_weight_error", "fig_gait", "fig_activations", "fig_rmse_before_after")
-AIOC_TABLES = ("table_comparison", "table_summary", "table_correlations")
+AIOC_TABLES = ("table_comparison", "table_summary", "table_correlations", "table_eta_grid")
 
 
 wildcard_constraints:
@@ -102,6 +102,26 @@ def aioc_settings(*sections):
     return out
 
 
+def aioc_eta_auto():
+    return aioc_config()["ioc"]["eta"] == "auto"
+
+
+def aioc_eta_input(wildcards):
+    """The eta grid's result, when the step size is ``auto``."""
+    return {"eta_grid": f"{AIOC_RESULTS}/synthetic/eta_grid.parquet"} if aioc_eta_auto() else {}
+
+
+def aioc_eta_grid_params():
+    cfg = aioc_config()
+    grid = cfg["eta_grid"]
+    if grid["init"] not in cfg["synthetic"]["initial_weights"]:
+        raise ValueError(f"config key studies.adaptive_ioc.eta_grid.init: {grid['init']!r} is not a key of "
+                         f"studies.adaptive_ioc.synthetic.initial_weights ({sorted(cfg['synthetic']['initial_weights'])})")
+    return {"etas": list(grid["etas"]), "iterations": int(grid["iterations"]),
+            "initial_weights": list(cfg["synthetic"]["initial_weights"][grid["init"]]),
+            "true_weights": list(cfg["synthetic"]["true_weights"])}
+
+
 def aioc_report_inputs(wildcards):
     cfg = aioc_config()
     inits = sorted(cfg["synthetic"]["initial_weights"])
@@ -112,6 +132,7 @@ def aioc_report_inputs(wildcards):
         "cohort_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_cohort()),
         "measured": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_measured()),
         "measured_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_measured()),
+        **({"eta_grid": f"{AIOC_RESULTS}/synthetic/eta_grid.parquet"} if aioc_eta_auto() else {}),
     }
 
 
@@ -144,9 +165,35 @@ rule adaptive_ioc_reference:
         "../workflow/scripts/adaptive_ioc_reference.py"
 
 
+rule adaptive_ioc_eta_grid:
+    input:
+        unpack(aioc_inputs),
+        reference=f"{AIOC_RESULTS}/{{subject}}/reference.parquet",
+    output:
+        grid=f"{AIOC_RESULTS}/{{subject}}/eta_grid.parquet",
+    wildcard_constraints:
+        subject="synthetic",
+    params:
+        subject=aioc_subject,
+        grid=lambda w: aioc_eta_grid_params(),
+        settings=lambda w: {**aioc_settings("ioc"), "ioc": {k: v for k, v in aioc_settings("ioc")["ioc"].items() if k != "eta"}},
+        stage_version=STAGE_VERSIONS["adaptive_ioc"],
+    log:
+        "logs/adaptive_ioc_eta_grid/{subject}.log",
+    benchmark:
+        "benchmarks/adaptive_ioc_eta_grid/{subject}.tsv"
+    threads: 1
+    resources:
+        mem_mb=4000,
+        runtime=120,
+    script:
+        "../workflow/scripts/adaptive_ioc_eta_grid.py"
+
+
 rule adaptive_ioc_run:
     input:
         unpack(aioc_inputs),
+        unpack(aioc_eta_input),
         reference=f"{AIOC_RESULTS}/{{subject}}/reference.parquet",
     output:
         log=f"{AIOC_RESULTS}/{{subject}}/ioc_{{init}}.parquet",

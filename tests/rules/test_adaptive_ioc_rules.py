@@ -18,6 +18,8 @@ SMALL = """
 studies:
   adaptive_ioc:
     cohort: [p01]
+    n_intervals: 8
+    surrogates: {samples: 120, order: 3}
     ioc:
       max_iterations: 2
       eta: 20.0
@@ -43,6 +45,14 @@ def test_one_job_per_participant_and_method(small_workflow: Workflow) -> None:
         ("p01", "ones"), ("subject01", "ones"), ("synthetic", "mixed")]
     assert [w["subject"] for w in by_rule["adaptive_ioc_ga"]] == ["p01"]
     assert len(by_rule["adaptive_ioc_report"]) == 1
+    assert "adaptive_ioc_eta_grid" not in by_rule  # eta fixed in the config: no grid search
+
+
+def test_eta_auto_adds_one_grid_search_on_the_synthetic_problem(small_workflow: Workflow) -> None:
+    (small_workflow.root / "config/small.yaml").write_text(SMALL.replace("eta: 20.0", "eta: auto"))
+    jobs = small_workflow.scheduled("adaptive_ioc", "--configfile", "config/small.yaml")
+    grid = [w for rule, w in jobs if rule == "adaptive_ioc_eta_grid"]
+    assert grid == [{"subject": "synthetic"}]
 
 
 def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) -> None:

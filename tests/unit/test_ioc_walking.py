@@ -117,3 +117,37 @@ def test_signal_errors_by_hand() -> None:
 
 def test_task_distance() -> None:
     assert WalkingTask(60.0, 0.9, 1.2, 0.5).distance == pytest.approx(0.6)
+
+
+def test_tracking_terms_are_in_degrees_centimetres_and_newtons() -> None:
+    """c_t = w_k |q - q_ref|^2 with rotations in deg and translations in cm, + w_f |GRF - GRF_ref|^2
+    in N, divided by the distance d. The objective is quadratic in the reference, so for a constant
+    offset delta of one reference signal f(+delta) + f(-delta) - 2 f(0) = 2 w s^2 delta^2 T / d
+    exactly (cross terms cancel; the quadrature integrates a constant to T), whatever the motion."""
+    from gaitflow.ioc.walking import build_walking_ioc, load_participant
+
+    task = WalkingTask(62.0, LEG, 1.2, 0.5)
+    part = load_participant(DATA / "2D_gait.osim", task, surrogate_samples=60, surrogate_order=2)
+    ioc = build_walking_ioc(part.model, part.contacts, part.muscles, part.surrogates, task, n_intervals=3)
+    coords = read_storage(DATA / "referenceCoordinates.sto").data
+    grf = ground_reactions(read_external_loads(DATA / "referenceGRF.xml"), read_storage(DATA / "referenceGRF.sto"))
+    ref = reference_on_mesh(coords, grf, ioc.problem.coordinates, 3, task.final_time)
+    nm = len(ioc.problem.muscles)
+    guess = {"q": ref["q"], "qd": ref["qd"], "qdd": ref["qdd"], "a": np.full(nm, 0.2), "e": np.full(nm, 0.3)}
+    base = {"q": ref["q"], "grf": ref["grf"]}
+    d, delta = task.distance, 0.01
+    names = ioc.problem.coordinates
+
+    def second_difference(key: str, row: int, delta: float = delta) -> float:
+        values = []
+        for sign in (1.0, -1.0, 0.0):
+            shifted = {k: v.copy() for k, v in base.items()}
+            shifted[key][row] += sign * delta
+            values.append(ioc.ocp.objective(ioc.parameters("track", reference=shifted), guess))
+        return values[0] + values[1] - 2 * values[2]
+
+    for name, scale in (("knee_angle_r", 180 / np.pi), ("pelvis_ty", 100.0)):
+        expected = 2 * ioc.w_k * scale**2 * delta**2 * task.final_time / d
+        assert second_difference("q", names.index(name)) == pytest.approx(expected, rel=1e-8), name
+    expected = 2 * ioc.w_f * 1.0**2 * task.final_time / d  # GRF in N: 1 N offset
+    assert second_difference("grf", 1, 1.0) == pytest.approx(expected, rel=1e-8)

@@ -102,3 +102,24 @@ def test_node_parameter_reference_tracking() -> None:
     sol = ocp.solve({"ref": r[None, :]})
     assert sol.report.success
     np.testing.assert_allclose(sol.states["x"][0], r, atol=2e-4)
+
+
+@pytest.mark.parametrize("scheme", ["hermite-simpson", "trapezoidal"])
+def test_mesh_only_integral_is_the_trapezoid_on_the_mesh_points(scheme: str) -> None:
+    """integral(l, mesh_only=True) adds h (l_0/2 + l_1 + ... + l_N/2) over the mesh points only:
+    for l = t^2 on N = 4 intervals of T = 1 that is 0.34375 (the exact 1/3 plus T h^2 / 6), on
+    both schemes, and nothing of the midpoints (a motion whose midpoint values are far off)."""
+    ocp = OCP(4, scheme, final_time=1.0)
+    ocp.state("x", 1)
+    ocp.control("u", 1)
+    ocp.dynamics(lambda x, u, t: {"x": u["u"]})
+    ocp.integral(lambda x, u, t: t**2 + (x["x"] - 1.0) ** 2, mesh_only=True)
+    ocp.build()
+    h = 0.25
+    expected = h * (sum((k * h) ** 2 for k in range(5)) - 0.5 * (0.0 + 1.0))
+    assert expected == pytest.approx(1 / 3 + h**2 / 6)  # trapezoid error T h^2 f'' / 12 with f'' = 2
+    n_pts = 9 if scheme == "hermite-simpson" else 5
+    x = np.ones(n_pts)
+    x[1::2] = 5.0 if scheme == "hermite-simpson" else 1.0  # midpoints off the reference x = 1
+    motion = {"x": x[None, :], "u": np.zeros((1, n_pts))}
+    assert ocp.objective({}, motion) == pytest.approx(expected, rel=1e-12)

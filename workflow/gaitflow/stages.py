@@ -13,6 +13,6 @@ STAGE_VERSIONS: dict[str, int] = {
     "muscle_geometry": 1,
     "collocation": 1,
     "force_sharing": 1,
-    "adaptive_ioc": 1,
+    "adaptive_ioc": 2,  # 2: tracking in deg/cm, synthetic references used as they are, eta grid
     "tracking_formulations": 2,
 }

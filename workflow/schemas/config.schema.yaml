@@ -401,7 +401,10 @@ properties:
             default: {}
             properties:
               initial_weights: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 4, maxItems: 4, default: [1.0, 1.0, 1.0, 1.0]}
-              eta: {type: number, exclusiveMinimum: 0, default: 20.0, description: "step size (grid search on the synthetic problem)"}
+              eta:
+                description: "step size; auto = the best of the eta grid search on the synthetic problem (rule adaptive_ioc_eta_grid)"
+                oneOf: [{type: number, exclusiveMinimum: 0}, {const: auto}]
+                default: auto
               momentum: {type: number, minimum: 0, maximum: 1, default: 0.5}
               clip: {type: [number, "null"], exclusiveMinimum: 0, default: 0.02, description: "max norm of C' - C_ref (cost vectors are O(1e-3..1e-2))"}
               lower_fraction: {type: number, exclusiveMinimum: 0, default: 0.1}
@@ -409,6 +412,15 @@ properties:
               max_iterations: {type: integer, minimum: 0, default: 100}
               tolerance: {type: number, minimum: 0, default: 1.0e-4}
               max_failures: {type: integer, minimum: 1, default: 3}
+          eta_grid:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "grid search of the step size on the synthetic problem (from one initialisation)"
+            properties:
+              etas: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1, default: [10.0, 20.0, 50.0, 100.0, 200.0]}
+              iterations: {type: integer, minimum: 1, default: 30, description: "updates per eta"}
+              init: {type: string, default: mixed, description: "a key of synthetic.initial_weights"}
           synthetic:
             type: object
             additionalProperties: false

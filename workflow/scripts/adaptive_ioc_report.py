@@ -16,7 +16,8 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
             synthetic=list(inp.synthetic), cohort_ioc=list(inp.cohort_ioc), cohort_ga=list(inp.cohort_ga),
             cohort_references=list(inp.cohort_references), measured=list(inp.measured),
             measured_references=list(inp.measured_references), anthropometrics=snakemake.params.anthropometrics,
-            weights_csv=snakemake.output.weights, out_dir=Path(snakemake.output.tables[0]).parent)
+            weights_csv=snakemake.output.weights, out_dir=Path(snakemake.output.tables[0]).parent,
+            eta_grid=getattr(inp, "eta_grid", None))
         log.info("adaptive_ioc report: %s", ", ".join(str(p) for p in written))
 
 

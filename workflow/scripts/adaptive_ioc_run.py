@@ -7,7 +7,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).parent))
 from _common import rule_logging  # noqa: E402
 
-from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.io import read_parquet, write_parquet  # noqa: E402
 from gaitflow.ioc.walking import iteration_units, run_ioc, stage_units  # noqa: E402
 
 
@@ -21,8 +21,13 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
             log.info("iteration %d: w = [%s]%s, %s/%s, %d solves, %.1f s", row["iteration"], weights, err,
                      row.get("status_ref"), row.get("status_pred"), row["solves"], row["elapsed_s"])
 
+        eta = None  # the config's number, or the eta grid's choice
+        if p.settings["ioc"]["eta"] == "auto":
+            _, grid = read_parquet(snakemake.input.eta_grid)
+            eta = float(grid["eta"])
+            log.info("eta %g from the grid search (%s)", eta, snakemake.input.eta_grid)
         out = run_ioc(p.kind, dict(snakemake.input), p.subject, p.settings, p.initial_weights, p.max_iterations,
-                      p.true_weights, progress=progress)
+                      p.true_weights, progress=progress, eta=eta)
         out.metadata["stage_version"] = p.stage_version
         write_parquet(snakemake.output.log, out.log, units=iteration_units(out.log), metadata=out.metadata)
         write_parquet(snakemake.output.solution, out.table, units=stage_units(out.table), metadata=out.metadata)

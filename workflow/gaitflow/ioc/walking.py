@@ -41,7 +41,8 @@ from gaitflow.ocp.transcription import Solution
 __all__ = [
     "TERMS", "WalkingIOC", "WalkingTask", "build_walking_ioc", "gait_signals", "reference_from_solution",
     "Participant", "ReferenceGait", "StageOutput", "WalkingInner", "iteration_units", "load_participant",
-    "read_reference_table", "reference_gait", "reference_signals", "reference_table", "run_ga", "run_ioc",
+    "PreparedIOC", "prepare_ioc", "read_reference_table", "reference_gait", "reference_signals", "reference_table",
+    "run_eta_grid", "run_ga", "run_ioc",
     "run_reference", "signal_errors", "stage_participant", "stage_units", "walking_terms",
 ]
 
@@ -508,13 +509,82 @@ def run_reference(kind: str, inputs: Mapping[str, str], subject: Mapping[str, An
 
 
 def _preprocess(ioc: WalkingIOC, table: pd.DataFrame) -> tuple[dict[str, np.ndarray], Solution, dict[str, Any]]:
-    """Reference from a reference table, made consistent by the tracking solve J_t (cold from the
-    table's solution, retried from its own result if needed)."""
-    reference, guess = read_reference_table(ioc.problem, table)
-    sol = ioc.solve("track", reference=reference, guess=guess)
+    """The reference of a reference table made consistent by the tracking solve J_t (cold from the
+    table's solution, retried from its own result if needed): the tracking solution's q and GRF,
+    which the adaptive-reference problem then tracks, and the solution itself."""
+    raw, guess = read_reference_table(ioc.problem, table)
+    sol, solves = ioc.solve("track", reference=raw, guess=guess), 1
     if not sol.report.success:
-        sol = ioc.solve("track", reference=reference, guess={**sol.states, **sol.controls})
-    return reference, sol, sol.report.as_dict()
+        sol, solves = ioc.solve("track", reference=raw, guess={**sol.states, **sol.controls}), 2
+    report = {**sol.report.as_dict(), "solves": solves}
+    err = {k: np.sqrt(np.mean((v - raw[k]) ** 2, axis=1)) for k, v in ioc.reference(sol).items()}
+    report["rms_to_raw"] = {"q_max": float(err["q"].max()), "grf_max_n": float(err["grf"].max())}
+    return ioc.reference(sol), sol, report
+
+
+@dataclass
+class PreparedIOC:
+    """What the IOC and the GA of one participant start from: the built problem, the (consistent)
+    reference, the prediction at the initial weights and the adaptive reference there."""
+
+    ioc: WalkingIOC
+    reference: dict[str, np.ndarray]
+    synthetic: bool
+    prediction: Solution  # J_inner(w0)
+    adaptive: Solution | None  # J^_t(w0) (IOC only)
+    preprocessing: dict[str, Any]
+    solves: int  # inner solves of the preparation
+    setup_s: float
+    task: dict[str, Any] | None
+
+
+def _first_solve(ioc: WalkingIOC, mode: str, weights: np.ndarray, reference, warm: Solution | None,  # noqa: ANN001
+                 guess: Mapping[str, np.ndarray]) -> tuple[Solution, int]:
+    """Warm from ``warm`` if given (else cold from ``guess``); a failure is retried cold from the
+    failed solve's own trajectories. Returns the solution and the number of solves."""
+    ref = None if mode == "predict" else reference
+    sol = ioc.solve(mode, weights, reference=ref, warm_start=warm) if warm is not None else \
+        ioc.solve(mode, weights, reference=ref, guess=guess)
+    if sol.report.success:
+        return sol, 1
+    return ioc.solve(mode, weights, reference=ref, guess={**sol.states, **sol.controls}), 2
+
+
+def prepare_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+                initial_weights: Sequence[float], *, adaptive: bool = True) -> PreparedIOC:
+    """Build the participant's problem and its starting solutions.
+
+    A measured reference is made dynamically consistent by the tracking solve J_t first. A
+    synthetic reference (``kind`` synthetic or cohort) is a solution of this very NLP (the
+    prediction J_inner(w_true) on the same model and mesh), consistent by construction: it is used
+    as it is, because J_t's effort term would move it off the optimum of J_inner(w_true) and bias
+    the identified weights (see the README's adaptive_ioc section)."""
+    import time
+
+    from gaitflow.io import read_parquet
+
+    begin = time.perf_counter()
+    _, ioc = stage_participant(kind, inputs, subject, settings)
+    ref_table, ref_meta = read_parquet(inputs["reference"])
+    setup_s = time.perf_counter() - begin
+    w0 = np.asarray(initial_weights, dtype=float)
+    solves = 0
+    if kind == "measured":
+        reference, start, report = _preprocess(ioc, ref_table)
+        solves += report["solves"]
+        guess, warm = {**start.states, **start.controls}, start
+    else:
+        reference, guess = read_reference_table(ioc.problem, ref_table)
+        report = {"status": "skipped", "reason": "synthetic reference: a solution of this NLP (consistent by construction)"}
+        warm = None
+    prediction, n = _first_solve(ioc, "predict", w0, reference, warm, guess)
+    solves += n
+    first_adaptive = None
+    if adaptive:
+        first_adaptive, n = _first_solve(ioc, "adaptive", w0, reference, warm, guess)
+        solves += n
+    return PreparedIOC(ioc, reference, bool(ref_meta.get("synthetic", True)), prediction, first_adaptive, report,
+                       solves, setup_s, ref_meta.get("task"))
 
 
 def _solution_output(ioc: WalkingIOC, sol: Solution, reference: Mapping[str, np.ndarray], weights: np.ndarray,
@@ -526,39 +596,67 @@ def _solution_output(ioc: WalkingIOC, sol: Solution, reference: Mapping[str, np.
     return table
 
 
+def _ioc_options(cfg: Mapping[str, Any], eta: float) -> dict[str, Any]:
+    return {"eta": float(eta), "momentum": float(cfg["momentum"]), "clip": cfg["clip"],
+            "lower_fraction": float(cfg["lower_fraction"]), "patience": int(cfg["patience"]),
+            "max_failures": int(cfg["max_failures"])}
+
+
 def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
             initial_weights: Sequence[float], max_iterations: int, true_weights: Sequence[float] | None = None,
-            progress=None) -> StageOutput:  # noqa: ANN001
-    """Adaptive-reference IOC of one participant (and initialisation): iteration log + final prediction."""
+            progress=None, eta: float | None = None) -> StageOutput:  # noqa: ANN001
+    """Adaptive-reference IOC of one participant (and initialisation): iteration log + final
+    prediction. ``eta``: the step size (default: the config's ``ioc.eta`` when it is a number)."""
     import time
 
-    from gaitflow.io import read_parquet
     from gaitflow.ioc.adaptive import run_adaptive_ioc
 
     begin = time.perf_counter()
-    _, ioc = stage_participant(kind, inputs, subject, settings)
-    ref_table, ref_meta = read_parquet(inputs["reference"])
-    setup_s = time.perf_counter() - begin
-    reference, start, track_report = _preprocess(ioc, ref_table)
-    w0 = np.asarray(initial_weights, dtype=float)
-    before = ioc.solve("predict", w0, warm_start=start)
     cfg = settings["ioc"]
-    result = run_adaptive_ioc(WalkingInner(ioc, reference), w0, before if before.report.success else start, start,
-                              eta=float(cfg["eta"]), momentum=float(cfg["momentum"]), clip=cfg["clip"],
-                              lower_fraction=float(cfg["lower_fraction"]), patience=int(cfg["patience"]),
+    eta = float(cfg["eta"] if eta is None else eta)
+    prep = prepare_ioc(kind, inputs, subject, settings, initial_weights)
+    ioc, reference = prep.ioc, prep.reference
+    w0 = np.asarray(initial_weights, dtype=float)
+    result = run_adaptive_ioc(WalkingInner(ioc, reference), w0, prep.prediction, prep.adaptive,
                               max_iterations=int(max_iterations), tolerance=float(cfg["tolerance"]),
-                              max_failures=int(cfg["max_failures"]), true_weights=true_weights, progress=progress)
+                              true_weights=true_weights, progress=progress, **_ioc_options(cfg, eta))
     ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
-    meta: dict[str, Any] = {"stage": "adaptive_ioc", "kind": kind, "synthetic": bool(ref_meta.get("synthetic", True)),
-                            "initial_weights": [float(v) for v in w0], "ioc_status": result.status,
+    before = prep.prediction
+    meta: dict[str, Any] = {"stage": "adaptive_ioc", "kind": kind, "synthetic": prep.synthetic,
+                            "initial_weights": [float(v) for v in w0], "ioc_status": result.status, "eta": eta,
                             "true_weights": None if true_weights is None else [float(v) for v in true_weights],
-                            "preprocessing": track_report, "dc_solves": result.solves + 2,  # + J_t and the start
-                            "ioc_wall_s": result.wall_time_s, "setup_s": setup_s,
+                            "preprocessing": prep.preprocessing, "dc_solves": result.solves + prep.solves,
+                            "ioc_wall_s": result.wall_time_s, "setup_s": prep.setup_s,
                             "errors_before": signal_errors(ioc.signals(before), ref_signals) if before.report.success
-                            else None, "task": ref_meta.get("task"), "settings": dict(cfg)}
+                            else None, "task": prep.task, "settings": dict(cfg)}
     table = _solution_output(ioc, result.prediction, reference, result.weights, meta)
     meta["wall_s"] = time.perf_counter() - begin
+    meta["solves_per_s"] = meta["dc_solves"] / meta["wall_s"]
     return StageOutput(table, meta, result.log)
+
+
+def run_eta_grid(inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+                 initial_weights: Sequence[float], true_weights: Sequence[float], etas: Sequence[float],
+                 iterations: int) -> StageOutput:
+    """The step size by grid search on the synthetic known-weight problem: ``iterations`` updates
+    per eta from ``initial_weights``; the table (best first) and the chosen eta in the metadata."""
+    import time
+
+    from gaitflow.ioc.adaptive import eta_grid_search
+
+    begin = time.perf_counter()
+    cfg = settings["ioc"]
+    prep = prepare_ioc("synthetic", inputs, subject, settings, initial_weights)
+    options = _ioc_options(cfg, 1.0)
+    options.pop("eta")
+    grid = eta_grid_search(WalkingInner(prep.ioc, prep.reference), initial_weights, prep.prediction, prep.adaptive,
+                           true_weights, etas, iterations=int(iterations), tolerance=0.0, **options)
+    ok = grid[grid["status"] != "inner_failed"]
+    chosen = float((ok if len(ok) else grid)["eta"].iloc[0])
+    meta = {"stage": "adaptive_ioc_eta_grid", "synthetic": True, "eta": chosen, "iterations": int(iterations),
+            "initial_weights": [float(v) for v in initial_weights], "true_weights": [float(v) for v in true_weights],
+            "dc_solves": int(grid["solves"].sum()) + prep.solves, "wall_s": time.perf_counter() - begin}
+    return StageOutput(grid, meta)
 
 
 def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
@@ -566,17 +664,11 @@ def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], set
     """The GA baseline of one participant: evaluation log + the best weights' prediction."""
     import time
 
-    from gaitflow.io import read_parquet
     from gaitflow.ioc.genetic import gait_fitness, run_genetic
 
     begin = time.perf_counter()
-    _, ioc = stage_participant(kind, inputs, subject, settings)
-    ref_table, ref_meta = read_parquet(inputs["reference"])
-    setup_s = time.perf_counter() - begin
-    reference, start, track_report = _preprocess(ioc, ref_table)
-    w0 = np.asarray(settings["ioc"]["initial_weights"], dtype=float)
-    base = ioc.solve("predict", w0, warm_start=start)
-    base = base if base.report.success else start
+    prep = prepare_ioc(kind, inputs, subject, settings, settings["ioc"]["initial_weights"], adaptive=False)
+    ioc, reference, base = prep.ioc, prep.reference, prep.prediction
     inner = WalkingInner(ioc, reference)
     ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
     fitness = gait_fitness(lambda w, warm: inner.predict(w, base, warm),
@@ -586,14 +678,15 @@ def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], set
                          lower=float(cfg["lower"]), upper=float(cfg["upper"]), seed=int(cfg["seed"]),
                          ftol=float(cfg["ftol"]), period=int(cfg["period"]),
                          max_generations=int(cfg["max_generations"]), progress=progress)
-    meta: dict[str, Any] = {"stage": "adaptive_ioc_ga", "kind": kind, "synthetic": bool(ref_meta.get("synthetic", True)),
-                            "preprocessing": track_report, "dc_solves": result.solves + 2, "ga_wall_s": result.wall_time_s,
-                            "generations": result.generations, "setup_s": setup_s, "settings": dict(cfg),
-                            "task": ref_meta.get("task")}
+    meta: dict[str, Any] = {"stage": "adaptive_ioc_ga", "kind": kind, "synthetic": prep.synthetic,
+                            "preprocessing": prep.preprocessing, "dc_solves": result.solves + prep.solves,
+                            "ga_wall_s": result.wall_time_s, "generations": result.generations,
+                            "setup_s": prep.setup_s, "settings": dict(cfg), "task": prep.task}
     best = result.best_solution if result.best_solution is not None else base
     table = _solution_output(ioc, best, reference, result.weights, meta)
     meta["fitness"] = result.fitness
     meta["wall_s"] = time.perf_counter() - begin
+    meta["solves_per_s"] = meta["dc_solves"] / meta["wall_s"]
     return StageOutput(table, meta, result.log)
 
 

@@ -195,7 +195,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     mode "ioc" (the adaptive-IOC study, one build for its three problems): the predict mode's cost
                       times the parameter ``s_inner``, plus sum_i w_i terms_i(gait, x, u) (the NLP
                       parameters w1..wK, ``terms`` a callable returning K integrands), plus tracking
-                      w_k |q - q_ref|^2 + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
+                      w_k |q - q_ref|^2 (deg, cm) + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
                       all divided by d, with the predict mode's average-speed constraint.
     """
     from gaitflow.muscles.degroote import compliant_tendon_force, rigid_tendon_force
@@ -295,16 +295,25 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         n_terms = len(terms(gait, {"q": ca.SX.sym("q", nq), "qd": ca.SX.sym("qd", nq)},
                             {"qdd": ca.SX.sym("qdd", nq), "e": ca.SX.sym("e", nm), "torque": ca.SX.sym("t", nt)}))
         w_terms = [ocp.parameter(f"w{i + 1}") for i in range(n_terms)]
+        # kinematics tracked in deg (rotations) and cm (translations), GRF in N: the units in which
+        # the study's w_k = 0.01 and w_f = 0.005 balance against the effort |u|^2
+        q_scale = ca.DM([100.0 if model.coordinates[c].motion_type == "translational" else 180.0 / np.pi for c in names])
 
         def ioc_cost(x: dict, u: dict, t: Any) -> Any:
             inner = 10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])
             weighted = sum((w * term for w, term in zip(w_terms, terms(gait, x, u), strict=True)), ca.SX(0))
-            q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
             effort = ca.sumsqr(u["e"]) + ca.sumsqr(u["torque"])
-            return (s_inner * inner + weighted + w_k * q_err + w_f * grf_err * weight ** 2 + w_u * effort) / (
-                speed * final_time)
+            return (s_inner * inner + weighted + w_u * effort) / (speed * final_time)
+
+        def tracking_cost(x: dict, u: dict, t: Any) -> Any:
+            _, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+            q_err = ca.sumsqr((x["q"] - q_ref) * q_scale)
+            return (w_k * q_err + w_f * grf_err * weight ** 2) / (speed * final_time)
 
         ocp.integral(ioc_cost)
+        # the reference is given on the mesh points: track it there (trapezoid), so that a solution
+        # of this NLP used as a reference is tracked exactly (zero tracking cost)
+        ocp.integral(tracking_cost, mesh_only=True)
     perm, sign = mirror_permutation(names)
     mperm, _ = mirror_permutation(list(muscles.names))
     keep = [i for i, c in enumerate(names) if c not in _TRANSLATING]

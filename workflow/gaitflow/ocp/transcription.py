@@ -117,6 +117,7 @@ class OCP:
         self._dynamics: Callable | None = None
         self._path: list[tuple[Callable, np.ndarray, np.ndarray, str]] = []
         self._integrals: list[Callable] = []
+        self._mesh_integrals: list[Callable] = []
         self._endpoint_costs: list[Callable] = []
         self._endpoint_constraints: list[tuple[Callable, np.ndarray, np.ndarray, str]] = []
         self._solver = None
@@ -168,9 +169,12 @@ class OCP:
         """lower <= g(x, u, t) <= upper at every mesh point (and midpoint, Hermite-Simpson)."""
         self._path.append((g, np.atleast_1d(np.asarray(lower, float)), np.atleast_1d(np.asarray(upper, float)), name))
 
-    def integral(self, l: Callable[[dict, dict, float], Any]) -> None:  # noqa: E741
-        """Add the integral of l(x, u, t) over the horizon to the objective."""
-        self._integrals.append(l)
+    def integral(self, l: Callable[[dict, dict, float], Any], *, mesh_only: bool = False) -> None:  # noqa: E741
+        """Add the integral of l(x, u, t) over the horizon to the objective: by the scheme's
+        quadrature, or with ``mesh_only`` by the trapezoid rule on the N + 1 mesh points (for
+        tracking a reference that is given on the mesh points: Hermite-Simpson midpoints would
+        track its linear interpolation instead)."""
+        (self._mesh_integrals if mesh_only else self._integrals).append(l)
 
     def endpoint_cost(self, m: Callable[[dict, dict, Any], Any]) -> None:
         """Add m(x(0), x(T), T) to the objective."""
@@ -277,6 +281,14 @@ class OCP:
             weights = np.ones(n_pts)
             weights[[0, -1]] = 0.5
             objective = h * ca.mtimes(L, ca.DM(weights))
+        if self._mesh_integrals:
+            mesh_lag = ca.Function("l_mesh", [xs, us, p, r, t], [sum((l(xd, ud, t) for l in self._mesh_integrals),
+                                                                      ca.SX(0))])
+            nodes = list(range(0, n_pts, 2 if hs else 1))
+            trapezoid = np.ones(n + 1)
+            trapezoid[[0, -1]] = 0.5
+            values = mesh_lag.map(n + 1)(X[:, nodes], U[:, nodes], P[:, nodes], R[:, nodes], times[:, nodes])
+            objective = objective + h * ca.mtimes(values, ca.DM(trapezoid))
         for fn, (_, lo, hi, _) in zip(path_fns, self._path, strict=True):
             values = fn.map(n_pts)(X, U, P, R, times)
             g.append(ca.vec(values))
@@ -378,12 +390,9 @@ class OCP:
         dst = np.linspace(0, 1, self._n_pts)
         return np.vstack([np.interp(dst, src, row) for row in value])
 
-    def solve(self, parameters: Mapping[str, Any] | None = None, guess: Mapping[str, np.ndarray] | None = None, *,
-              warm_start: Solution | None = None, final_time_guess: float | None = None,
-              extra_report: Callable[[Solution], dict[str, float]] | None = None) -> Solution:
-        """Solve with parameter values; start from ``guess`` or warm-start from a previous solution."""
-        if self._solver is None:
-            self.build()
+    def _pack_parameters(self, parameters: Mapping[str, Any] | None) -> np.ndarray:
+        """The NLP parameter vector of named values (global parameters, then node parameters on
+        the collocation points)."""
         parameters = dict(parameters or {})
         missing = [n for n in self._param_order if n not in parameters]
         if missing:
@@ -401,6 +410,26 @@ class OCP:
         if node_rows:
             parts.append(np.vstack(node_rows).ravel(order="F"))
         pvec = np.concatenate(parts) if parts else np.zeros(0)
+        return pvec
+
+    def objective(self, parameters: Mapping[str, Any] | None, motion: Solution | Mapping[str, np.ndarray]) -> float:
+        """The NLP objective of a motion with the given parameter values, without solving: a
+        :class:`Solution` of this OCP (its full decision vector, midpoints included) or trajectories
+        as for :meth:`initial_guess` (mesh-point values interpolated to the midpoints)."""
+        if self._solver is None:
+            self.build()
+        if getattr(self, "_f_fn", None) is None:
+            self._f_fn = ca.Function("f", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"]])
+        x = motion.raw["x"] if isinstance(motion, Solution) and "x" in motion.raw else self.initial_guess(motion)
+        return float(self._f_fn(x, self._pack_parameters(parameters)))
+
+    def solve(self, parameters: Mapping[str, Any] | None = None, guess: Mapping[str, np.ndarray] | None = None, *,
+              warm_start: Solution | None = None, final_time_guess: float | None = None,
+              extra_report: Callable[[Solution], dict[str, float]] | None = None) -> Solution:
+        """Solve with parameter values; start from ``guess`` or warm-start from a previous solution."""
+        if self._solver is None:
+            self.build()
+        pvec = self._pack_parameters(parameters)
         args = {"p": pvec, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
         solver = self._solver
         if warm_start is not None and "x" in warm_start.raw:

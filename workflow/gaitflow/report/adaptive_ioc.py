@@ -244,8 +244,9 @@ def _figures(out: Path, weights: pd.DataFrame, comparison: pd.DataFrame, solutio
 def write_report(*, synthetic: Sequence[str | Path], cohort_ioc: Sequence[str | Path], cohort_ga: Sequence[str | Path],
                  cohort_references: Sequence[str | Path], measured: Sequence[str | Path],
                  measured_references: Sequence[str | Path], anthropometrics: Mapping[str, Mapping[str, Any]],
-                 weights_csv: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write weights.csv, the three tables (.csv + .md) and the four figures; returns the paths."""
+                 weights_csv: str | Path, out_dir: str | Path, eta_grid: str | Path | None = None) -> list[Path]:
+    """Write weights.csv, the tables (.csv + .md; ``table_eta_grid`` from the grid search's result,
+    empty when the step size was fixed in the config) and the four figures; returns the paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     Path(weights_csv).parent.mkdir(parents=True, exist_ok=True)
@@ -260,6 +261,14 @@ def write_report(*, synthetic: Sequence[str | Path], cohort_ioc: Sequence[str | 
         "table_correlations": (correlation_table(comparison, anthropometrics),
                                "Pearson r of IOC weights with M, v_hat, t_hat (SYNTHETIC cohort)"),
     }
+    if eta_grid is not None:
+        grid, gmeta = _read(eta_grid)
+        title = (f"Step size grid search on the SYNTHETIC known-weight problem ({gmeta['iterations']} updates each "
+                 f"from w0 = {gmeta['initial_weights']}); chosen eta = {gmeta['eta']:g}")
+    else:
+        grid, title = pd.DataFrame(columns=["eta", "final_weight_error", "best_weight_error", "solves", "status"]), \
+            "Step size fixed in the config (no grid search)"
+    tables["table_eta_grid"] = (grid, title)
     for name, (table, title) in tables.items():
         table.to_csv(out / f"{name}.csv", index=False)
         (out / f"{name}.md").write_text(_markdown(table, title))

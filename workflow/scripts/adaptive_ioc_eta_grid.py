@@ -1,0 +1,26 @@
+"""Rule adaptive_ioc_eta_grid: the IOC step size by grid search on the synthetic known-weight
+problem -> one row per eta (final and best weight error, solves), the chosen eta in the metadata."""
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).parent))
+from _common import rule_logging  # noqa: E402
+
+from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ioc.walking import iteration_units, run_eta_grid  # noqa: E402
+
+
+def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+    with rule_logging(snakemake) as log:
+        p = snakemake.params
+        grid = p.grid
+        out = run_eta_grid(dict(snakemake.input), p.subject, p.settings, grid["initial_weights"], grid["true_weights"],
+                           grid["etas"], grid["iterations"])
+        out.metadata["stage_version"] = p.stage_version
+        write_parquet(snakemake.output.grid, out.table, units=iteration_units(out.table), metadata=out.metadata)
+        log.info("eta grid (%d updates each):\n%s\nchosen eta %g", grid["iterations"], out.table.to_string(),
+                 out.metadata["eta"])
+
+
+main(snakemake)  # noqa: F821 - injected by Snakemake
