@@ -61,14 +61,14 @@ studies:
                        fdl_r]   # Rajagopal 2016: no peroneus tertius
   adaptive_ioc:
     enabled: true
-    cohort: [p01, p02]        # quick preset: 2 of the 10 SYNTHETIC participants (full: all)
+    cohort: null              # all ten SYNTHETIC participants
     ioc:
-      max_iterations: 5       # quick preset: 5 updates (full: 100)
+      max_iterations: 50      # quick preset: 50 updates per participant (full: 100)
     synthetic:
-      max_iterations: 5
+      max_iterations: 100
     ga:
-      population: 8           # quick preset: 8 x 1 generation (full: 40, run to convergence)
-      generations: 1
+      population: 10          # quick preset: 10 x 2 generations (full: 40, run to convergence)
+      generations: 2
 
 solver:
   ipopt:

@@ -418,7 +418,7 @@ properties:
             default: {}
             description: "grid search of the step size on the synthetic problem (from one initialisation)"
             properties:
-              etas: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1, default: [10.0, 20.0, 50.0, 100.0, 200.0]}
+              etas: {type: array, items: {type: number, exclusiveMinimum: 0}, minItems: 1, default: [20.0, 50.0, 100.0, 200.0, 400.0]}
               iterations: {type: integer, minimum: 1, default: 30, description: "updates per eta"}
               init: {type: string, default: mixed, description: "a key of synthetic.initial_weights"}
           synthetic:
