@@ -52,6 +52,8 @@ def aioc_model_subject(subject):
 def aioc_inputs(wildcards):
     files = {"generic": f"{AIOC_DATA}/2D_gait.osim", "coordinates": f"{AIOC_DATA}/referenceCoordinates.sto",
              "grf": f"{AIOC_DATA}/referenceGRF.sto", "loads": f"{AIOC_DATA}/referenceGRF.xml"}
+    if aioc_config()["passive_torques"]["enabled"]:
+        files["passive"] = aioc_config()["passive_torques"]["file"]
     owner = aioc_model_subject(wildcards.subject)
     if owner is not None:
         files["generic"] = SHEET.row("adaptive_ioc", owner)["model_file"]
@@ -94,6 +96,8 @@ def aioc_settings(*sections):
     counts or initialisations, which reach the jobs that use them as their own params)."""
     cfg = aioc_config()
     out = {k: cfg[k] for k in ("n_intervals", "max_iter", "surrogates", "tracking", *sections)}
+    if cfg["passive_torques"]["enabled"]:  # (off: no key, so the default config's params stay as they were)
+        out["passive_torques"] = cfg["passive_torques"]
     if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
         out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in ("max_iterations", "initial_weights")}
     if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights

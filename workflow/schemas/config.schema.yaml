@@ -412,6 +412,19 @@ properties:
               max_iterations: {type: integer, minimum: 0, default: 100}
               tolerance: {type: number, minimum: 0, default: 1.0e-4}
               max_failures: {type: integer, minimum: 1, default: 3}
+          passive_torques:
+            type: object
+            additionalProperties: false
+            default: {}
+            description: "the study's optional passive joint torques (double exponential + damping) from an ExpressionBasedCoordinateForceSet"
+            properties:
+              enabled: {type: boolean, default: false}
+              file: {type: string, default: data/opensim_rajagopal_walk/subject_walk_scaled_ExpressionBasedCoordinateForceSet.xml}
+              signs:
+                type: object
+                description: "joint (coordinate without _r/_l) -> +1, or -1 where the file's coordinate turns the other way"
+                additionalProperties: {enum: [1, -1]}
+                default: {hip_flexion: 1, knee_angle: -1, ankle_angle: 1}
           eta_grid:
             type: object
             additionalProperties: false

@@ -41,8 +41,8 @@ from gaitflow.ocp.transcription import Solution
 __all__ = [
     "TERMS", "WalkingIOC", "WalkingTask", "build_walking_ioc", "gait_signals", "reference_from_solution",
     "Participant", "ReferenceGait", "StageOutput", "WalkingInner", "iteration_units", "load_participant",
-    "PreparedIOC", "prepare_ioc", "read_reference_table", "reference_gait", "reference_signals", "reference_table",
-    "run_eta_grid", "run_ga", "run_ioc",
+    "PreparedIOC", "prepare_ioc", "passive_joint_torques", "read_reference_table", "reference_gait", "reference_signals",
+    "reference_table", "run_eta_grid", "run_ga", "run_ioc",
     "run_reference", "signal_errors", "stage_participant", "stage_units", "walking_terms",
 ]
 
@@ -201,11 +201,14 @@ def signal_errors(predicted: pd.DataFrame, reference: pd.DataFrame) -> dict[str,
 
 def build_walking_ioc(model, contacts, muscles, surrogates, task: WalkingTask, *, n_intervals: int = 14,  # noqa: ANN001
                       bounds: Mapping[str, tuple[float, float]] = BOUNDS_2D, w_k: float = 0.01, w_f: float = 0.005,
-                      ipopt: Mapping[str, Any] | None = None) -> WalkingIOC:
-    """Build the participant's IOC NLP once (mode ``"ioc"`` of :func:`build_gait_2d`)."""
+                      ipopt: Mapping[str, Any] | None = None,
+                      passive: Mapping[str, Any] | None = None) -> WalkingIOC:
+    """Build the participant's IOC NLP once (mode ``"ioc"`` of :func:`build_gait_2d`); ``passive``:
+    coordinate -> passive joint torque (q, qd) -> N m, normalised by m g l_leg in the cost."""
     terms = walking_terms(task.leg_length)
     problem = build_gait_2d(model, contacts, muscles, surrogates, mode="ioc", n_intervals=n_intervals,
-                            final_time=task.final_time, bounds=bounds, ipopt=ipopt, terms=terms)
+                            final_time=task.final_time, bounds=bounds, ipopt=ipopt, terms=terms, passive=passive,
+                            passive_norm=task.mass * GRAVITY * task.leg_length if passive else None)
     nq = len(problem.coordinates)
     q, qd, qdd = ca.SX.sym("q", nq), ca.SX.sym("qd", nq), ca.SX.sym("qdd", nq)
     phi = terms(problem.gait, {"q": q, "qd": qd}, {"qdd": qdd})
@@ -476,8 +479,32 @@ def stage_participant(kind: str, inputs: Mapping[str, str], subject: Mapping[str
     ioc = build_walking_ioc(participant.model, participant.contacts, participant.muscles, participant.surrogates,
                             task, n_intervals=int(settings["n_intervals"]), w_k=float(settings["tracking"]["w_k"]),
                             w_f=float(settings["tracking"]["w_f"]),
-                            ipopt={"ipopt.max_iter": int(settings.get("max_iter", 1000))})
+                            ipopt={"ipopt.max_iter": int(settings.get("max_iter", 1000))},
+                            passive=passive_joint_torques(inputs.get("passive"), settings.get("passive_torques")))
     return participant, ioc
+
+
+def passive_joint_torques(path: str | None, cfg: Mapping[str, Any] | None) -> dict[str, Any] | None:
+    """The optional passive joint torques of the study's customisation: the ExpressionBasedCoordinate-
+    Forces of ``path`` on ``<joint>_r``/``<joint>_l`` for every joint of ``cfg["signs"]`` (sign -1
+    where the source model's coordinate turns the other way, e.g. the Rajagopal knee)."""
+    if not cfg or not cfg.get("enabled"):
+        return None
+    from gaitflow.errors import ModelError
+    from gaitflow.model.passive import mapped_torque, read_expression_forces
+
+    if path is None:
+        raise ModelError("passive_torques.enabled needs the ExpressionBasedCoordinateForceSet file (passive_torques.file)")
+    forces = read_expression_forces(path)
+    out = {}
+    for joint, sign in cfg["signs"].items():
+        for side in ("r", "l"):
+            name = f"{joint}_{side}"
+            if name not in forces:
+                raise ModelError(f"{path}: no ExpressionBasedCoordinateForce on {name!r} (config key "
+                                 f"studies.adaptive_ioc.passive_torques.signs.{joint}); it has {sorted(forces)}")
+            out[name] = mapped_torque(forces[name].function(), float(sign))
+    return out
 
 
 def run_reference(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],

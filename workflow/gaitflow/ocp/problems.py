@@ -178,7 +178,8 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                   final_time: float = 0.47008941, lumbar_optimal_torque: float = 150.0,
                   reserve_optimal_torque: float = 10.0, bounds: Mapping[str, tuple[float, float]] | None = None,
                   ipopt: Mapping[str, Any] | None = None, terms=None,  # noqa: ANN001
-                  tendon: str = "rigid") -> GaitProblem2D:
+                  tendon: str = "rigid", passive: Mapping[str, Any] | None = None,
+                  passive_norm: float | None = None) -> GaitProblem2D:
     """Muscle-driven 2D half gait cycle with symmetry (positions, speeds and activations mirrored
     between start and end except pelvis_tx), implicit skeletal dynamics with zero pelvis residuals,
     DeGroote-Fregly muscles on polynomial length surrogates, a lumbar torque actuator and small
@@ -197,6 +198,10 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                       parameters w1..wK, ``terms`` a callable returning K integrands), plus tracking
                       w_k |q - q_ref|^2 (deg, cm) + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
                       all divided by d, with the predict mode's average-speed constraint.
+    passive: coordinate -> callable (q, qd) -> generalised force (N m), e.g. the double-exponential
+    limit torques of :mod:`gaitflow.model.passive`, added to the joint torques; in modes "predict"
+    and "ioc" the fixed cost then also has 1e-2 sum_j (tau_j / passive_norm)^2 (the study's passive
+    torque term, passive_norm = m g l_leg).
     """
     from gaitflow.muscles.degroote import compliant_tendon_force, rigid_tendon_force
 
@@ -208,6 +213,12 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     if (mode == "ioc") != (terms is not None):
         raise ValueError("mode 'ioc' needs the cost terms callable ``terms`` (and only it takes one)")
     names = list(model.independent)
+    passive = dict(passive or {})
+    unknown = sorted(set(passive) - set(names))
+    if unknown:
+        raise ValueError(f"passive torques on coordinates {unknown} that the model does not have ({names})")
+    if passive and not passive_norm:
+        raise ValueError("passive torques need passive_norm (m g l_leg, N m) for their cost term")
     leg = [c for c in names if not c.startswith("pelvis") and c != "lumbar"]
     torques = ["lumbar", *leg] if "lumbar" in names else leg
     optimal = np.array([lumbar_optimal_torque if c == "lumbar" else reserve_optimal_torque for c in torques])
@@ -262,12 +273,24 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
                 tau[coord_index[c]] = tau[coord_index[c]] + arm[j] * force[k]
         return ca.vertcat(*tau)
 
+    def passive_torques(x: dict) -> list[Any]:
+        return [fn(x["q"][coord_index[c]], x["qd"][coord_index[c]]) for c, fn in passive.items()]
+
     def applied(x: dict, u: dict) -> Any:
         tau = muscle_torques(x, u)
         extra = [0] * nq
         for k, c in enumerate(torques):
             extra[coord_index[c]] = optimal[k] * u["torque"][k]
+        for c, value in zip(passive, passive_torques(x), strict=True):
+            extra[coord_index[c]] = extra[coord_index[c]] + value
         return tau + ca.vertcat(*extra)
+
+    def fixed_cost(x: dict, u: dict) -> Any:
+        """10 mean(e^3) + 1e-2 |torque controls|^2 (+ 1e-2 sum (tau_passive / (m g l))^2)."""
+        cost = 10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])
+        if passive:
+            cost = cost + 1e-2 * ca.sumsqr(ca.vertcat(*passive_torques(x)) / passive_norm)
+        return cost
 
     ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(x, u))[0] / weight, 0.0, 0.0,
                         name="dynamics")
@@ -285,7 +308,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         ocp.integral(cost)
     elif mode == "predict":
         speed = ocp.parameter("speed")
-        ocp.integral(lambda x, u, t: (10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])) / (speed * final_time))
+        ocp.integral(lambda x, u, t: fixed_cost(x, u) / (speed * final_time))
     else:
         speed = ocp.parameter("speed")
         s_inner = ocp.parameter("s_inner")
@@ -300,7 +323,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         q_scale = ca.DM([100.0 if model.coordinates[c].motion_type == "translational" else 180.0 / np.pi for c in names])
 
         def ioc_cost(x: dict, u: dict, t: Any) -> Any:
-            inner = 10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])
+            inner = fixed_cost(x, u)
             weighted = sum((w * term for w, term in zip(w_terms, terms(gait, x, u), strict=True)), ca.SX(0))
             effort = ca.sumsqr(u["e"]) + ca.sumsqr(u["torque"])
             return (s_inner * inner + weighted + w_u * effort) / (speed * final_time)
