@@ -167,3 +167,15 @@ def test_eta_grid_search_prefers_the_step_that_gets_closest() -> None:
     assert list(grid["eta"]) == [20.0, 5.0, 0.5]  # small steps barely move in 15 updates
     assert grid["final_weight_error"].is_monotonic_increasing
     assert (grid["solves"] == 2 * 16).all()
+
+
+def test_weights_held_at_the_lower_bound_are_not_converged() -> None:
+    """True w = 0: every weight runs into its bound (w0/10), where it stands still, so the weight
+    change is zero. That is not convergence: the run goes on, the bounds halve after more than 5
+    iterations there, and the weights end well below the first bound."""
+    toy = Toy(true=np.zeros(4))
+    res = run_adaptive_ioc(toy, np.ones(4), None, None, eta=20.0, momentum=0.5, clip=1.0, max_iterations=40,
+                           tolerance=1e-7)
+    assert np.all(res.weights <= 0.1 / 4)  # each bound halved at least twice
+    held = res.log[["w1", "w2", "w3", "w4"]].to_numpy()
+    assert (np.abs(held - 0.1) < 1e-12).all(axis=1).sum() > 5  # it did sit at the first bound, and went on

@@ -15,8 +15,14 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
     with rule_logging(snakemake) as log:
         p = snakemake.params
         grid = p.grid
+        def progress(row: dict) -> None:
+            weights = " ".join(f"{row[f'w{i}']:.4f}" for i in range(1, 5))
+            log.info("iteration %d: w = [%s] error %.4f, %s/%s, %.1f s", row["iteration"], weights,
+                     row.get("weight_error", float("nan")), row.get("status_ref"), row.get("status_pred"),
+                     row["elapsed_s"])
+
         out = run_eta_grid(dict(snakemake.input), p.subject, p.settings, grid["initial_weights"], grid["true_weights"],
-                           grid["etas"], grid["iterations"])
+                           grid["etas"], grid["iterations"], progress=progress)
         out.metadata["stage_version"] = p.stage_version
         write_parquet(snakemake.output.grid, out.table, units=iteration_units(out.table), metadata=out.metadata)
         log.info("eta grid (%d updates each):\n%s\nchosen eta %g", grid["iterations"], out.table.to_string(),

@@ -10,7 +10,8 @@ the previous iteration's solutions, then updates the weights
 starts at ``lower_fraction`` (1/10) of the initial weights and is halved when the weight has sat
 at its bound for more than ``patience`` (5) consecutive iterations. If the prediction has more of
 a cost term than the reference, that term's weight grows. Stops after ``max_iterations`` updates
-or when |w_new - w| / max(|w|, 1e-12) < ``tolerance`` (infinity norm).
+or when |w_new - w| / max(|w|, 1e-12) < ``tolerance`` (infinity norm) with no weight held at
+its lower bound (a held weight stands still until its bound is halved).
 
 The inner problems are an :class:`InnerProblem` (the walking problem in
 :mod:`gaitflow.ioc.walking`, or a toy in the tests). A failed inner solve is recorded (status,
@@ -69,12 +70,14 @@ class WeightUpdate:
     velocity: np.ndarray = field(init=False)
     lower: np.ndarray = field(init=False)
     at_bound: np.ndarray = field(init=False)
+    held: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
         self.initial = np.asarray(self.initial, dtype=float)
         self.velocity = np.zeros_like(self.initial)
         self.lower = self.lower_fraction * self.initial
         self.at_bound = np.zeros(self.initial.size, dtype=int)
+        self.held = np.zeros(self.initial.size, dtype=bool)
 
     def gradient(self, c_pred: np.ndarray, c_ref: np.ndarray) -> np.ndarray:
         g = np.asarray(c_pred, dtype=float) - np.asarray(c_ref, dtype=float)
@@ -88,6 +91,7 @@ class WeightUpdate:
         self.velocity = self.momentum * self.velocity + self.eta * self.gradient(c_pred, c_ref)
         new = np.asarray(weights, dtype=float) + self.velocity
         hit = new <= self.lower
+        self.held = hit  # clipped to the bound in this step
         new = np.where(hit, self.lower, new)
         self.at_bound = np.where(hit, self.at_bound + 1, 0)
         relax = self.at_bound > self.patience
@@ -176,7 +180,8 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
             new = rule.step(w, pred.cost_vector, ref.cost_vector)
             change = float(np.max(np.abs(new - w) / np.maximum(np.abs(w), 1e-12)))
             w = new
-            if change < tolerance:
+            # weights held at their lower bound do not move until the bound is relaxed: not converged
+            if change < tolerance and not rule.held.any():
                 status = "converged"
                 # log the final weights as their own row (no further solves)
                 rows.append({"iteration": iteration + 1, **{f"w{i + 1}": float(w[i]) for i in range(k)},

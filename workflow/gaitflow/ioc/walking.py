@@ -664,7 +664,7 @@ def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], se
 
 def run_eta_grid(inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
                  initial_weights: Sequence[float], true_weights: Sequence[float], etas: Sequence[float],
-                 iterations: int) -> StageOutput:
+                 iterations: int, progress=None) -> StageOutput:  # noqa: ANN001
     """The step size by grid search on the synthetic known-weight problem: ``iterations`` updates
     per eta from ``initial_weights``; the table (best first) and the chosen eta in the metadata."""
     import time
@@ -677,7 +677,8 @@ def run_eta_grid(inputs: Mapping[str, str], subject: Mapping[str, Any], settings
     options = _ioc_options(cfg, 1.0)
     options.pop("eta")
     grid = eta_grid_search(WalkingInner(prep.ioc, prep.reference), initial_weights, prep.prediction, prep.adaptive,
-                           true_weights, etas, iterations=int(iterations), tolerance=0.0, **options)
+                           true_weights, etas, iterations=int(iterations), tolerance=0.0, progress=progress,
+                           **options)
     ok = grid[grid["status"] != "inner_failed"]
     chosen = float((ok if len(ok) else grid)["eta"].iloc[0])
     meta = {"stage": "adaptive_ioc_eta_grid", "synthetic": True, "eta": chosen, "iterations": int(iterations),
