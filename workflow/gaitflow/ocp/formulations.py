@@ -39,6 +39,7 @@ import pandas as pd
 from gaitflow.errors import DataError, ModelError
 from gaitflow.model.osim import OsimModel
 from gaitflow.ocp import guess as guesses
+from gaitflow.ocp.stages import solution_units
 from gaitflow.ocp.transcription import OCP, Solution
 from gaitflow.symbolic.dynamics import SymbolicModel, world_force_to_local
 
@@ -580,28 +581,6 @@ class RunOutput:
     metadata: dict[str, Any]
 
 
-def _units(model: OsimModel, columns: Sequence[str]) -> dict[str, str]:
-    out = {}
-    for col in columns:
-        base = col[4:] if col.startswith("exp.") else col
-        name, _, kind = base.partition(".")
-        if base == "time":
-            out[col] = "s"
-        elif name.startswith("grf_"):
-            out[col] = "N" if kind.startswith("f") else "N m"
-        elif base.endswith("_force"):
-            out[col] = "N"
-        elif base.endswith("_moment"):
-            out[col] = "N m"
-        elif name in model.coordinates:
-            lin = model.coordinates[name].motion_type == "translational"
-            out[col] = {"": "m" if lin else "rad", "speed": "m/s" if lin else "rad/s",
-                        "acceleration": "m/s^2" if lin else "rad/s^2", "jerk": "m/s^3" if lin else "rad/s^3"}[kind]
-        else:
-            out[col] = "m"  # markers
-    return out
-
-
 def run_formulation(model: OsimModel, reference: TrialReference, formulation: str, settings: Mapping[str, Any],
                     solver: Mapping[str, Any], *, trial: str = "") -> list[RunOutput]:
     """Build one formulation once and solve it for both tolerances and the five guesses; every run's
@@ -646,7 +625,8 @@ def run_formulation(model: OsimModel, reference: TrialReference, formulation: st
                 "window_s": [float(reference.time[0]), float(reference.time[-1])], "problem": problem.meta,
                 "markers": problem.markers, "coordinates": problem.coordinates, "seed": int(gs["seed"]),
             }
-            outputs.append(RunOutput(f"{formulation}_{tname}_{gname}", frame, _units(model, frame.columns), meta))
+            outputs.append(RunOutput(f"{formulation}_{tname}_{gname}", frame,
+                                     solution_units(list(frame.columns), model, other="m"), meta))
     return outputs
 
 
