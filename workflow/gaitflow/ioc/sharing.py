@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -41,6 +41,7 @@ import scipy.sparse.linalg as spla
 
 from gaitflow.errors import DataError
 from gaitflow.ioc.objectives import FrameData, Term
+from gaitflow.ocp.transcription import SolveReport
 
 __all__ = ["DirectSolver", "DirectSolution", "feasible_frames", "DEFAULT_IPOPT"]
 
@@ -53,24 +54,43 @@ DEFAULT_IPOPT: dict[str, Any] = {"tol": 1e-10, "max_iter": 500, "linear_solver":
 
 @dataclass
 class DirectSolution:
-    """Forces (n_t, n_m, N) of one solve with its solver report."""
+    """Forces (n_t, n_m, N) of one solve with its solver report (the engine's :class:`SolveReport`;
+    ``extra`` holds the NLP build time)."""
 
     forces: np.ndarray
     z: np.ndarray
     lam_g: np.ndarray
     lam_x: np.ndarray
-    status: str
-    success: bool
-    iterations: int
-    wall_time_s: float
-    objective: float
-    constraint_violation: float
-    report: dict[str, Any] = field(default_factory=dict)
+    solver: SolveReport
+
+    @property
+    def status(self) -> str:
+        return self.solver.status
+
+    @property
+    def success(self) -> bool:
+        return self.solver.success
+
+    @property
+    def iterations(self) -> int:
+        return self.solver.iterations
+
+    @property
+    def wall_time_s(self) -> float:
+        return self.solver.wall_time_s
+
+    @property
+    def objective(self) -> float:
+        return self.solver.objective
+
+    @property
+    def constraint_violation(self) -> float:
+        return self.solver.max_constraint_violation
 
     def summary(self) -> dict[str, Any]:
-        return {"status": self.status, "success": self.success, "iterations": self.iterations,
-                "wall_time_s": self.wall_time_s, "objective": self.objective,
-                "constraint_violation": self.constraint_violation}
+        out = self.solver.as_dict()
+        out["constraint_violation"] = out.pop("max_constraint_violation")
+        return out
 
 
 def feasible_frames(data: FrameData, tol: float = 1e-6) -> np.ndarray:
@@ -353,11 +373,9 @@ class DirectSolver:
                 lx[:, col] = 0.0
         g = self._g(z)
         viol = float(np.max(np.concatenate([np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0), [0.0]])))
-        sol = DirectSolution(forces=self.forces_of(z), z=z, lam_g=lam_g,
-                             lam_x=lam_x, status=str(stats.get("return_status")),
-                             success=bool(stats.get("success")), iterations=int(stats.get("iter_count", -1)),
-                             wall_time_s=wall, objective=float(out["f"]), constraint_violation=viol,
-                             report={"nlp_build_s": nlp_build})
+        report = SolveReport(str(stats.get("return_status")), bool(stats.get("success")),
+                             int(stats.get("iter_count", -1)), wall, float(out["f"]), viol, {"nlp_build_s": nlp_build})
+        sol = DirectSolution(forces=self.forces_of(z), z=z, lam_g=lam_g, lam_x=lam_x, solver=report)
         self._last = sol
         return sol
 
