@@ -7,7 +7,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup setup-test run test bench bench-moco clean
+.PHONY: setup setup-test run test bench bench-moco bench-ioc clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -45,6 +45,13 @@ N_INTERVALS ?= 25
 MOCO_TIMEOUT ?= 5400
 bench-moco: setup-test
 	$(BIN)/python -m tests.benchmarks.moco_comparison --n-intervals $(N_INTERVALS) --moco-timeout $(MOCO_TIMEOUT)
+
+# Adaptive IOC (100 updates) against the GA (population 40, to convergence unless GA_GENERATIONS
+# caps it) on the SYNTHETIC references of `snakemake adaptive_ioc` (run it first).
+PARTICIPANTS ?= p04
+GA_GENERATIONS ?=
+bench-ioc: setup
+	$(BIN)/python -m tests.benchmarks.adaptive_ioc_vs_ga --participants $(PARTICIPANTS) $(if $(GA_GENERATIONS),--generations $(GA_GENERATIONS))
 
 clean:
 	rm -rf results logs benchmarks .snakemake
