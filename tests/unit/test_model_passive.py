@@ -10,7 +10,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from gaitflow.errors import ModelError
+from gaitflow.errors import DataError, ModelError
 from gaitflow.model.passive import mapped_torque, parse_expression, read_expression_forces
 
 DATA = Path(__file__).resolve().parents[2] / "data"
@@ -55,8 +55,12 @@ def test_sign_mapping_mirrors_the_torque() -> None:
 
 
 def test_missing_or_empty_files_are_clear_errors(tmp_path: Path) -> None:
-    with pytest.raises(ModelError, match="cannot read"):
+    with pytest.raises(DataError, match="absent.xml.*cannot read"):  # the readers' common file errors
         read_expression_forces(tmp_path / "absent.xml")
+    broken = tmp_path / "broken.xml"
+    broken.write_text("<OpenSimDocument>\n<ForceSet>\n</OpenSimDocument>\n")
+    with pytest.raises(DataError, match=r"broken.xml:3:"):
+        read_expression_forces(broken)
     empty = tmp_path / "empty.xml"
     empty.write_text("<OpenSimDocument><ForceSet/></OpenSimDocument>")
     with pytest.raises(ModelError, match="no ExpressionBasedCoordinateForce"):

@@ -100,19 +100,17 @@ class PassiveTorque:
 
 def read_expression_forces(path: str | Path) -> dict[str, PassiveTorque]:
     """The ExpressionBasedCoordinateForces of an .osim or ForceSet .xml file, by coordinate
-    (a coordinate with several forces: their expressions summed)."""
-    import xml.etree.ElementTree as ET
+    (a coordinate with several forces: their expressions summed). An unreadable or malformed file
+    is a DataError (file, line, column); a force without coordinate or expression, an expression
+    outside the supported syntax, or a file without any such force a ModelError."""
+    from gaitflow.io._files import parse_xml, xml_text
 
     path = Path(path)
-    try:
-        root = ET.parse(path).getroot()
-    except (OSError, ET.ParseError) as exc:
-        raise ModelError(f"{path}: cannot read ExpressionBasedCoordinateForces: {exc}") from None
+    root = parse_xml(path, "OpenSimDocument", "an OpenSim model or force-set file")  # DataError: file, line, column
     out: dict[str, PassiveTorque] = {}
     for node in root.iter("ExpressionBasedCoordinateForce"):
         name = node.get("name", "?")
-        coordinate = (node.findtext("coordinate") or "").strip()
-        expression = (node.findtext("expression") or "").strip()
+        coordinate, expression = xml_text(node.find("coordinate")), xml_text(node.find("expression"))
         if not coordinate or not expression:
             raise ModelError(f"{path}: ExpressionBasedCoordinateForce {name!r} needs <coordinate> and <expression>")
         parse_expression(expression, source=f"{path}: ExpressionBasedCoordinateForce {name!r}")  # fail early
