@@ -91,15 +91,17 @@ def aioc_max_iterations(wildcards):
     return cfg["synthetic"]["max_iterations"] if wildcards.subject == "synthetic" else cfg["ioc"]["max_iterations"]
 
 
-def aioc_settings(*sections):
+def aioc_settings(*sections, with_eta=True):
     """The study settings a job uses: ``sections`` plus the synthetic task (not its iteration
-    counts or initialisations, which reach the jobs that use them as their own params)."""
+    counts or initialisations, which reach the jobs that use them as their own params). Without
+    ``with_eta`` the ioc section leaves out the step size (the eta grid chooses it)."""
     cfg = aioc_config()
     out = {k: cfg[k] for k in ("n_intervals", "max_iter", "surrogates", "tracking", *sections)}
     if cfg["passive_torques"]["enabled"]:  # (off: no key, so the default config's params stay as they were)
         out["passive_torques"] = cfg["passive_torques"]
     if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
-        out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in ("max_iterations", "initial_weights")}
+        dropped = ("max_iterations", "initial_weights") if with_eta else ("max_iterations", "initial_weights", "eta")
+        out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in dropped}
     if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights
         out["ioc"] = {"initial_weights": cfg["ioc"]["initial_weights"]}
     out["synthetic"] = {k: cfg["synthetic"][k] for k in ("participant", "speed_m_s", "stride_frequency_hz")}
@@ -180,7 +182,7 @@ rule adaptive_ioc_eta_grid:
     params:
         subject=aioc_subject,
         grid=lambda w: aioc_eta_grid_params(),
-        settings=lambda w: {**aioc_settings("ioc"), "ioc": {k: v for k, v in aioc_settings("ioc")["ioc"].items() if k != "eta"}},
+        settings=lambda w: aioc_settings("ioc", with_eta=False),  # the grid chooses eta: not a param of it
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
         "logs/adaptive_ioc_eta_grid/{subject}.log",

@@ -544,9 +544,10 @@ def _preprocess(ioc: WalkingIOC, table: pd.DataFrame) -> tuple[dict[str, np.ndar
     if not sol.report.success:
         sol, solves = ioc.solve("track", reference=raw, guess={**sol.states, **sol.controls}), 2
     report = {**sol.report.as_dict(), "solves": solves}
-    err = {k: np.sqrt(np.mean((v - raw[k]) ** 2, axis=1)) for k, v in ioc.reference(sol).items()}
+    consistent = ioc.reference(sol)
+    err = {k: np.sqrt(np.mean((v - raw[k]) ** 2, axis=1)) for k, v in consistent.items()}
     report["rms_to_raw"] = {"q_max": float(err["q"].max()), "grf_max_n": float(err["grf"].max())}
-    return ioc.reference(sol), sol, report
+    return consistent, sol, report
 
 
 @dataclass
@@ -623,8 +624,9 @@ def _solution_output(ioc: WalkingIOC, sol: Solution, reference: Mapping[str, np.
     return table
 
 
-def _ioc_options(cfg: Mapping[str, Any], eta: float) -> dict[str, Any]:
-    return {"eta": float(eta), "momentum": float(cfg["momentum"]), "clip": cfg["clip"],
+def _ioc_options(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The update-rule options of the config's ``ioc`` section (the step size ``eta`` apart)."""
+    return {"momentum": float(cfg["momentum"]), "clip": cfg["clip"],
             "lower_fraction": float(cfg["lower_fraction"]), "patience": int(cfg["patience"]),
             "max_failures": int(cfg["max_failures"])}
 
@@ -646,7 +648,7 @@ def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], se
     w0 = np.asarray(initial_weights, dtype=float)
     result = run_adaptive_ioc(WalkingInner(ioc, reference), w0, prep.prediction, prep.adaptive,
                               max_iterations=int(max_iterations), tolerance=float(cfg["tolerance"]),
-                              true_weights=true_weights, progress=progress, **_ioc_options(cfg, eta))
+                              true_weights=true_weights, progress=progress, eta=eta, **_ioc_options(cfg))
     ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
     before = prep.prediction
     meta: dict[str, Any] = {"stage": "adaptive_ioc", "kind": kind, "synthetic": prep.synthetic,
@@ -674,11 +676,9 @@ def run_eta_grid(inputs: Mapping[str, str], subject: Mapping[str, Any], settings
     begin = time.perf_counter()
     cfg = settings["ioc"]
     prep = prepare_ioc("synthetic", inputs, subject, settings, initial_weights)
-    options = _ioc_options(cfg, 1.0)
-    options.pop("eta")
     grid = eta_grid_search(WalkingInner(prep.ioc, prep.reference), initial_weights, prep.prediction, prep.adaptive,
                            true_weights, etas, iterations=int(iterations), tolerance=0.0, progress=progress,
-                           **options)
+                           **_ioc_options(cfg))
     ok = grid[grid["status"] != "inner_failed"]
     chosen = float((ok if len(ok) else grid)["eta"].iloc[0])
     meta = {"stage": "adaptive_ioc_eta_grid", "synthetic": True, "eta": chosen, "iterations": int(iterations),

@@ -324,6 +324,7 @@ class OCP:
         self._n_pts = n_pts
         self._x_nom, self._u_nom = x_nom, u_nom
         self._g_fn = ca.Function("g", [decision, pm], [g_all])
+        self._f_fn = None  # the objective alone, made on the first objective() call
         self._bounds()
 
     def _bounds(self) -> None:
@@ -418,7 +419,7 @@ class OCP:
         as for :meth:`initial_guess` (mesh-point values interpolated to the midpoints)."""
         if self._solver is None:
             self.build()
-        if getattr(self, "_f_fn", None) is None:
+        if self._f_fn is None:
             self._f_fn = ca.Function("f", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"]])
         x = motion.raw["x"] if isinstance(motion, Solution) and "x" in motion.raw else self.initial_guess(motion)
         return float(self._f_fn(x, self._pack_parameters(parameters)))
