@@ -179,3 +179,14 @@ def test_weights_held_at_the_lower_bound_are_not_converged() -> None:
     assert np.all(res.weights <= 0.1 / 4)  # each bound halved at least twice
     held = res.log[["w1", "w2", "w3", "w4"]].to_numpy()
     assert (np.abs(held - 0.1) < 1e-12).all(axis=1).sum() > 5  # it did sit at the first bound, and went on
+
+
+def test_iteration_message_of_a_log_row() -> None:
+    row = {"iteration": 3, "w1": 1.0, "w2": 0.5, "w3": 0.25, "w4": 0.125, "weight_error": 0.3,
+           "status_ref": "Solve_Succeeded", "status_pred": "Solve_Succeeded", "solves": 8, "elapsed_s": 2.54}
+    from gaitflow.ioc.adaptive import iteration_message
+
+    assert iteration_message(row) == ("iteration 3: w = [1.0000 0.5000 0.2500 0.1250] error 0.3000, "
+                                      "Solve_Succeeded/Solve_Succeeded, 8 solves, 2.5 s")
+    del row["weight_error"]  # measured data: no true weights
+    assert "error" not in iteration_message(row)

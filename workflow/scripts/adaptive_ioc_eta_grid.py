@@ -8,6 +8,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import rule_logging  # noqa: E402
 
 from gaitflow.io import write_parquet  # noqa: E402
+from gaitflow.ioc.adaptive import iteration_message  # noqa: E402
 from gaitflow.ioc.walking import iteration_units, run_eta_grid  # noqa: E402
 
 
@@ -15,11 +16,9 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
     with rule_logging(snakemake) as log:
         p = snakemake.params
         grid = p.grid
+
         def progress(row: dict) -> None:
-            weights = " ".join(f"{row[f'w{i}']:.4f}" for i in range(1, 5))
-            log.info("iteration %d: w = [%s] error %.4f, %s/%s, %.1f s", row["iteration"], weights,
-                     row.get("weight_error", float("nan")), row.get("status_ref"), row.get("status_pred"),
-                     row["elapsed_s"])
+            log.info("%s", iteration_message(row))
 
         out = run_eta_grid(dict(snakemake.input), p.subject, p.settings, grid["initial_weights"], grid["true_weights"],
                            grid["etas"], grid["iterations"], progress=progress)

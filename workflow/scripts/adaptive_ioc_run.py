@@ -8,6 +8,7 @@ sys.path.insert(0, str(Path(__file__).parent))
 from _common import rule_logging  # noqa: E402
 
 from gaitflow.io import read_parquet, write_parquet  # noqa: E402
+from gaitflow.ioc.adaptive import iteration_message  # noqa: E402
 from gaitflow.ioc.walking import iteration_units, run_ioc, stage_units  # noqa: E402
 
 
@@ -16,10 +17,7 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
         p = snakemake.params
 
         def progress(row: dict) -> None:
-            weights = " ".join(f"{row[f'w{i}']:.4f}" for i in range(1, 5))
-            err = f" error {row['weight_error']:.4f}" if "weight_error" in row else ""
-            log.info("iteration %d: w = [%s]%s, %s/%s, %d solves, %.1f s", row["iteration"], weights, err,
-                     row.get("status_ref"), row.get("status_pred"), row["solves"], row["elapsed_s"])
+            log.info("%s", iteration_message(row))
 
         eta = None  # the config's number, or the eta grid's choice
         if p.settings["ioc"]["eta"] == "auto":

@@ -31,7 +31,8 @@ from typing import Any, Protocol
 import numpy as np
 import pandas as pd
 
-__all__ = ["AdaptiveIOCResult", "InnerProblem", "InnerResult", "WeightUpdate", "eta_grid_search", "run_adaptive_ioc"]
+__all__ = ["AdaptiveIOCResult", "InnerProblem", "InnerResult", "WeightUpdate", "eta_grid_search", "iteration_message",
+           "run_adaptive_ioc"]
 
 log = logging.getLogger("gaitflow.ioc.adaptive")
 
@@ -191,6 +192,14 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
                 break
     table = pd.DataFrame(rows)
     return AdaptiveIOCResult(w, table, good_pred, good_ref, status, solves, clock() - begin)
+
+
+def iteration_message(row: dict[str, Any]) -> str:
+    """One line of progress for an iteration-log row of :func:`run_adaptive_ioc`."""
+    weights = " ".join(f"{row[f'w{i}']:.4f}" for i in range(1, 5))
+    err = f" error {row['weight_error']:.4f}" if "weight_error" in row else ""
+    return (f"iteration {row['iteration']}: w = [{weights}]{err}, {row.get('status_ref')}/{row.get('status_pred')}, "
+            f"{row['solves']} solves, {row['elapsed_s']:.1f} s")
 
 
 def eta_grid_search(inner: InnerProblem, initial_weights: Sequence[float], start_prediction: Any,
