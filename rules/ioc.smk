@@ -138,7 +138,7 @@ def aioc_report_inputs(wildcards):
         "cohort_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_cohort()),
         "measured": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_measured()),
         "measured_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_measured()),
-        **({"eta_grid": f"{AIOC_RESULTS}/synthetic/eta_grid.parquet"} if aioc_eta_auto() else {}),
+        **aioc_eta_input(wildcards),
     }
 
 
