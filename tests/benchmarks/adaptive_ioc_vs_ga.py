@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitflow.config import load_yaml, read_subject_sheet, validate_config
-from gaitflow.ioc.walking import run_ga, run_ioc
+from gaitflow.studies.adaptive_ioc.walking import run_ga, run_ioc
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "results/benchmarks/adaptive_ioc_vs_ga.json"

@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from gaitflow.ioc.objectives import candidate_objectives, normalised, objective_scales
-from gaitflow.ioc.sharing import DirectSolver
-from gaitflow.ioc.synthetic import weight_vector
-from tests.unit._force_sharing_data import random_frames
+from gaitflow.studies.force_sharing.objectives import candidate_objectives, normalised, objective_scales
+from gaitflow.studies.force_sharing.direct import DirectSolver
+from gaitflow.studies.force_sharing.synthetic import weight_vector
+from tests.unit.studies.force_sharing._data import random_frames
 
 ROOT = Path(__file__).resolve().parents[2]
 WEIGHTS = {"stance": {"w5": 0.22, "w6": 0.18, "w10": 0.05, "w13": 0.33, "w14": 0.22},

@@ -12,7 +12,7 @@ import pytest
 
 from gaitflow.io import read_parquet, write_parquet
 from gaitflow.model.osim import load_model
-from gaitflow.ocp.formulations import FORMULATIONS, GUESSES, LOCKED_27DOF, TOLERANCES
+from gaitflow.studies.tracking_formulations.formulations import FORMULATIONS, GUESSES, LOCKED_27DOF, TOLERANCES
 from tests.workflow_copy import Workflow
 
 pytestmark = pytest.mark.snakemake

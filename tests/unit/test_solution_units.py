@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from gaitflow.model.osim import read_osim
-from gaitflow.ocp.stages import solution_units
+from gaitflow.units import solution_units
 
 MODEL = read_osim(Path(__file__).resolve().parents[2] / "data/opensim_moco_2d_walking/2D_gait.osim")
 

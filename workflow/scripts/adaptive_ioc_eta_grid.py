@@ -1,15 +1,11 @@
 """Rule adaptive_ioc_eta_grid: the IOC step size by grid search on the synthetic known-weight
 problem -> one row per eta (final and best weight error, solves), the chosen eta in the metadata."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ioc.adaptive import iteration_message  # noqa: E402
-from gaitflow.ioc.walking import iteration_units, run_eta_grid  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.ioc.adaptive import iteration_message
+from gaitflow.studies.adaptive_ioc.walking import iteration_units, run_eta_grid
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,14 +1,10 @@
 """Rule adaptive_ioc_ga: the genetic-algorithm baseline of one participant -> evaluation log and
 the best weights' prediction."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ioc.walking import iteration_units, run_ga, stage_units  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.studies.adaptive_ioc.walking import iteration_units, run_ga, stage_units
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,13 +1,9 @@
 """Rule adaptive_ioc_reference: a participant's reference gait (synthetic or measured) -> reference.parquet."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ioc.walking import run_reference, stage_units  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.studies.adaptive_ioc.walking import run_reference, stage_units
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,12 +1,10 @@
 """Rule adaptive_ioc_report: the adaptive-IOC study's tables and figures."""
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
+from _common import rule_logging
 
-from gaitflow.report.adaptive_ioc import write_report  # noqa: E402
+from gaitflow.studies.adaptive_ioc.report import write_report
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,15 +1,11 @@
 """Rule adaptive_ioc_run: adaptive-reference IOC of one participant and initialisation ->
 iteration log (Parquet, one row per iteration) and the final prediction."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import read_parquet, write_parquet  # noqa: E402
-from gaitflow.ioc.adaptive import iteration_message  # noqa: E402
-from gaitflow.ioc.walking import iteration_units, run_ioc, stage_units  # noqa: E402
+from gaitflow.io import read_parquet, write_parquet
+from gaitflow.ioc.adaptive import iteration_message
+from gaitflow.studies.adaptive_ioc.walking import iteration_units, run_ioc, stage_units
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,13 +1,9 @@
 """Rule force_sharing_counterexample: the three-muscle counterexample -> counterexample.csv + figure."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import atomic_path  # noqa: E402
-from gaitflow.ioc.counterexample import plot_counterexample, run_counterexample  # noqa: E402
+from gaitflow.io import atomic_path
+from gaitflow.studies.force_sharing.counterexample import plot_counterexample, run_counterexample
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

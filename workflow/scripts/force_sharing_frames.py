@@ -1,13 +1,9 @@
 """Rule force_sharing_frames: geometry, ID, IK, events, Hill parameters -> frames.parquet."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ioc.sharing_stages import run_frames  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.studies.force_sharing.stages import run_frames
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,14 +1,10 @@
 """Rule force_sharing_reference: frames -> reference.parquet (SYNTHETIC consistent/inconsistent
 forces, plus measured forces when the config names a file for the subject)."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ioc.sharing_stages import run_reference  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.studies.force_sharing.stages import run_reference
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,15 +1,13 @@
 """Rule force_sharing_report: frames + identified weights/predictions -> the dataset's tables and figures."""
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
+from _common import rule_logging
 
-import pandas as pd  # noqa: E402
+import pandas as pd
 
-from gaitflow.io import read_parquet  # noqa: E402
-from gaitflow.report.force_sharing import write_report  # noqa: E402
+from gaitflow.io import read_parquet
+from gaitflow.studies.force_sharing.report import write_report
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,13 +1,9 @@
 """Rule inverse_kinematics: trial.parquet + model.json -> ik.parquet."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.kinematics.stages import run_inverse_kinematics  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.kinematics.stages import run_inverse_kinematics
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,12 +1,8 @@
 """Rule muscle_geometry: model + muscles + ik.parquet -> geometry.parquet, surrogates.json, fit table."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.muscles.stages import run_muscle_geometry, write_muscle_geometry  # noqa: E402
+from gaitflow.muscles.stages import run_muscle_geometry, write_muscle_geometry
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

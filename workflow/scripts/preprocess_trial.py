@@ -1,12 +1,8 @@
 """Rule preprocess_trial: one subject's raw trial -> trial.parquet, events.parquet, cycles.parquet."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.signal.trial import preprocess_trial, write_preprocessed  # noqa: E402
+from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

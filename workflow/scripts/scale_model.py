@@ -1,12 +1,8 @@
 """Rule scale_model: the subject's OpenSim model, scaled as its data allow -> model.json, muscles."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.model.stages import build_subject_model, write_subject_model  # noqa: E402
+from gaitflow.model.stages import build_subject_model, write_subject_model
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,13 +1,9 @@
 """Rule track_2d: the engine's 2D tracking reference problem -> solution.parquet (report in metadata)."""
 
-import sys
-from pathlib import Path
+from _common import rule_logging
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
-
-from gaitflow.io import write_parquet  # noqa: E402
-from gaitflow.ocp.stages import run_track_2d  # noqa: E402
+from gaitflow.io import write_parquet
+from gaitflow.studies.engine_reference.stages import run_track_2d
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -2,15 +2,13 @@
 crutch reactions .mot, ExternalLoads .xml) from a tracking simulation of the source trial with
 orthoses and crutches on, and its known coordinates."""
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
+from _common import rule_logging
 
-from gaitflow.io import read_parquet, write_parquet  # noqa: E402
-from gaitflow.model.osim import load_model  # noqa: E402
-from gaitflow.ocp.crutches import make_crutch_trial  # noqa: E402
+from gaitflow.io import read_parquet, write_parquet
+from gaitflow.model.osim import load_model
+from gaitflow.studies.tracking_formulations.crutches import make_crutch_trial
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

@@ -1,16 +1,14 @@
 """Rule tracking_formulations_solve: one formulation of one trial, built once, solved for both
 tolerances and the five initial guesses -> one Parquet per run (report + RMSEs in the metadata)."""
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
+from _common import rule_logging
 
-from gaitflow.io import read_parquet, write_parquet  # noqa: E402
-from gaitflow.model.osim import load_model  # noqa: E402
-from gaitflow.ocp import formulations as F  # noqa: E402
-from gaitflow.ocp.crutches import crutch_reference  # noqa: E402
+from gaitflow.io import read_parquet, write_parquet
+from gaitflow.model.osim import load_model
+from gaitflow.studies.tracking_formulations import formulations as F
+from gaitflow.studies.tracking_formulations.crutches import crutch_reference, prepare_model
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
@@ -22,8 +20,8 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
             coords, _ = read_parquet(inp.coordinates)
             model, reference = crutch_reference(base, inp.markers, inp.grf, inp.loads, coords, settings)
         else:
-            model = F.prepare_model(base, settings, crutches=settings["crutches"]["enabled"],
-                                    orthoses=settings["orthoses"]["enabled"])
+            model = prepare_model(base, settings, crutches=settings["crutches"]["enabled"],
+                                  orthoses=settings["orthoses"]["enabled"])
             trial, trial_meta = read_parquet(inp.trial)
             events, _ = read_parquet(inp.events)
             frames = {k: read_parquet(getattr(inp, k))[0] for k in ("ik", "id", "residuals")}

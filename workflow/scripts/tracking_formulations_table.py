@@ -1,15 +1,13 @@
 """Rule tracking_formulations_table: every run of one trial -> table_formulations.csv/.md, runs.csv
 and the figures."""
 
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).parent))
-from _common import rule_logging  # noqa: E402
+from _common import rule_logging
 
-from gaitflow.io import read_parquet  # noqa: E402
-from gaitflow.io.storage import atomic_path  # noqa: E402
-from gaitflow.report import tracking_formulations as report  # noqa: E402
+from gaitflow.io import read_parquet
+from gaitflow.io.storage import atomic_path
+from gaitflow.report import tracking_formulations as report
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

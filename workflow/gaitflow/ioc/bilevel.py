@@ -2,7 +2,7 @@
 
     w* = argmin_{w in simplex} L(w),  L(w) = sum_{cycles, frames} || f_data - f*(w) ||^2
 
-with f*(w) the solution of the direct problem (:class:`gaitflow.ioc.sharing.DirectSolver`, all
+with f*(w) the solution of the direct problem (any :class:`gaitflow.ioc.protocols.WeightedSolver`; in the force_sharing study all
 frames in one solve). Max-bilevel maximises L instead (the worst retrievable objective).
 
 - Global phase: a regular grid on the K-simplex (:func:`simplex_grid`: all w = n / resolution
@@ -27,7 +27,8 @@ import numpy as np
 
 from gaitflow.errors import SolverError
 from gaitflow.ioc.inverse_kkt import simplex_lstsq
-from gaitflow.ioc.sharing import DirectSolution, DirectSolver
+from gaitflow.ioc.protocols import WeightedSolution as DirectSolution
+from gaitflow.ioc.protocols import WeightedSolver as DirectSolver
 
 __all__ = ["simplex_grid", "project_simplex", "BilevelResult", "GridEvaluation", "evaluate_grid", "bilevel", "outer_loss"]
 

@@ -3,7 +3,7 @@ four cost weights, sampled uniformly in [lower, upper] ([0, 4]); population 40 b
 
 Fitness of a weight vector = the sum of the RMSEs of hip, knee and ankle angles (rad) and GRF x, y
 (body weights) between the gait predicted with those weights and the reference
-(:func:`gaitflow.ioc.walking.signal_errors`, ``rmse_sum``). Every inner solve is counted (a
+(:func:`gaitflow.studies.adaptive_ioc.walking.signal_errors`, ``rmse_sum``). Every inner solve is counted (a
 failed solve is retried once cold from the base solution, and both count); a weight vector whose
 solves fail gets the fitness ``failed_fitness`` and its status is recorded.
 """

@@ -7,7 +7,7 @@ Becanovic et al. 2022):
     min_{w, lambda, eta, mu, nu}  || G w + J_eq^T lambda + J_act^T eta - E_lo^T mu + E_up^T nu ||^2
     s.t. w >= 0, 1^T w = 1, eta, mu, nu >= 0
 
-in the variables of :class:`gaitflow.ioc.sharing.DirectSolver` (scaled forces, lifted mean
+in the variables of the direct problem (a :class:`gaitflow.ioc.protocols.KKTSolver`: scaled forces, lifted mean
 terms, epigraph variables at f_data): G = [grad Phi_1 ... grad Phi_K], J_eq the torque and
 lifting equalities (free multipliers), J_act the epigraph rows active at f_data (the argmax
 muscles of each max term), E_lo/E_up the bounds f_data sits on. f_data is clipped into the force
@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import scipy.sparse as sp
 
-from gaitflow.ioc.sharing import DirectSolver
+from gaitflow.ioc.protocols import KKTSolver as DirectSolver
 
 __all__ = ["simplex_lstsq", "InverseKKTResult", "inverse_kkt", "kkt_residual"]
 

@@ -1,0 +1,121 @@
+"""The 2D muscle-driven chain: torque-driven tracking -> muscle-driven tracking (warm) -> predictive
+half gait cycle at 15 nodes (the adaptive-IOC size), fixed speed and time, cubed excitations.
+
+Measured (this machine, Hermite-Simpson, 14 intervals): muscle-driven tracking 92-100 iterations,
+~5 s, coordinates < 0.5 deg RMS, reserves < 1 N m on the legs; prediction from it ~290
+iterations, ~20 s cold; mean vertical GRF 1.05 BW with a single- and double-support pattern.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from gaitflow.ocp.gait import mirror_permutation
+from gaitflow.ocp.problems import predict_2d_chain
+
+DATA = Path(__file__).resolve().parents[3] / "data/opensim_moco_2d_walking"
+N = 14  # 15 mesh nodes
+
+
+@pytest.fixture(scope="module")
+def chain():
+    c = predict_2d_chain(DATA / "2D_gait.osim", DATA / "referenceCoordinates.sto", DATA / "referenceGRF.sto",
+                         DATA / "referenceGRF.xml", n_intervals=N)
+    return c.model, c.surrogate_fit, c.reference, c.track_solution, c.predict, c.predict_solution, c.speed
+
+
+def test_surrogates_fit_the_paths(chain) -> None:
+    _, fit, *_ = chain
+    assert fit["length_rms_m"].max() < 1e-3 and fit["moment_arm_rms_m"].max() < 2e-3
+
+
+def test_muscle_driven_tracking(chain) -> None:
+    model, _, ref, msol, *_ = chain
+    assert msol.report.success, msol.report
+    rms = np.degrees(np.sqrt(np.mean((msol.states["q"] - ref["q"]) ** 2, axis=1)))
+    assert rms.max() < 2.0
+    leg_reserves = np.abs(msol.controls["torque"][1:]) * 10.0  # N m (reserve optimal torque 10)
+    assert leg_reserves.max() < 5.0
+
+
+def test_prediction_is_a_walking_gait(chain) -> None:
+    model, _, _, _, predict, psol, speed = chain
+    assert psol.report.success, psol.report
+    table = predict.solution_table(psol)
+    right, left = table["grf_r.fy"].to_numpy(), table["grf_l.fy"].to_numpy()
+    total = right + left
+    weight = model.total_mass * 9.80665
+    assert np.mean((total[1:] + total[:-1]) / 2) == pytest.approx(weight, rel=0.1)
+    loaded_r, loaded_l = right > 20.0, left > 20.0
+    assert (loaded_r & loaded_l).any(), "no double support"
+    assert (loaded_r ^ loaded_l).any(), "no single support"
+    # average speed and symmetry hold
+    tx = predict.coordinates.index("pelvis_tx")
+    q = psol.states["q"]
+    assert (q[tx, -1] - q[tx, 0]) / psol.final_time == pytest.approx(speed, rel=1e-6)
+    perm, sign = mirror_permutation(predict.coordinates)
+    for i, c in enumerate(predict.coordinates):
+        if c != "pelvis_tx":
+            assert q[i, -1] == pytest.approx(sign[i] * q[perm[i], 0], abs=1e-6), c
+
+
+def test_no_foot_sliding_under_load(chain) -> None:
+    """Horizontal speed of every settled, loaded contact sphere (foot force > 100 N, sphere within
+    5 mm of the floor and moving vertically slower than 0.1 m/s) below 0.1 m/s. At the heel strike
+    node itself the heel still descends at 0.75 m/s and moves forward at 0.17 m/s (measured)."""
+    model, _, _, _, predict, psol, _ = chain
+    pm = model.pin_model
+    data = pm.createData()
+    spheres = {c.sphere: model.contact_spheres[c.sphere] for c in predict.gait.contacts.values()}
+    table = predict.solution_table(psol)
+    for k in range(psol.time.size):
+        q, qd = psol.states["q"][:, k], psol.states["qd"][:, k]
+        qp, vp, _ = model.q_pin_motion(q, qd, np.zeros_like(q))
+        pin.forwardKinematics(pm, data, qp, vp)
+        pin.updateFramePlacements(pm, data)
+        for name, sphere in spheres.items():
+            side = "r" if sphere.body.endswith("_r") else "l"
+            if table[f"grf_{side}.fy"].iloc[k] < 100.0:
+                continue
+            v = pin.getFrameVelocity(pm, data, pm.getFrameId(name), pin.LOCAL_WORLD_ALIGNED).linear
+            height = data.oMf[pm.getFrameId(name)].translation[1] - sphere.radius
+            if height < 0.005 and abs(v[1]) < 0.1:  # this sphere stands on the ground
+                assert abs(v[0]) < 0.1, (name, k, v)
+
+
+def test_warm_re_solve_after_a_speed_change(chain) -> None:
+    """The IOC pattern: the built problem re-solved warm from the last solution with a new task
+    value. Measured: 16 iterations, ~1 s for +5 % speed (friction smoothing on; with OpenSim's
+    exact min it stalled at 3000 iterations)."""
+    *_, predict, psol, speed = chain
+    warm = predict.ocp.solve({"speed": speed * 1.05}, warm_start=psol)
+    assert warm.report.success, warm.report
+    assert warm.report.iterations < 100
+    tx = predict.coordinates.index("pelvis_tx")
+    q = warm.states["q"]
+    assert (q[tx, -1] - q[tx, 0]) / warm.final_time == pytest.approx(speed * 1.05, rel=1e-6)
+
+
+def test_gait_quality_measures(chain) -> None:
+    """gaitflow.ocp.quality against the measures computed by hand above: the trapezoidal mean of
+    the summed vertical GRF, support fractions from the 20 N threshold, and sliding below 0.1 m/s."""
+    from gaitflow.ocp.quality import gait_quality
+
+    model, _, _, _, predict, psol, _ = chain
+    table = predict.solution_table(psol)
+    quality = gait_quality(predict.gait, table)
+    total = (table["grf_r.fy"] + table["grf_l.fy"]).to_numpy()
+    t = table["time"].to_numpy()
+    by_hand = np.sum((total[1:] + total[:-1]) / 2 * np.diff(t)) / (t[-1] - t[0]) / (model.total_mass * 9.80665)
+    assert quality["mean_vertical_grf_bw"] == pytest.approx(by_hand, rel=1e-3)  # gravity norm vs 9.80665
+    assert quality["mean_vertical_grf_bw"] == pytest.approx(1.0, abs=0.1)
+    loaded = (table["grf_r.fy"] > 20.0).to_numpy(), (table["grf_l.fy"] > 20.0).to_numpy()
+    assert quality["double_support_fraction"] == pytest.approx(np.mean(loaded[0] & loaded[1]))
+    assert quality["double_support_fraction"] + quality["single_support_fraction"] + quality["flight_fraction"] \
+        == pytest.approx(1.0)
+    assert quality["single_support_fraction"] > 0 and quality["double_support_fraction"] > 0
+    assert quality["max_sliding_speed_m_s"] < 0.1

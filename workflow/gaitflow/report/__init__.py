@@ -1,1 +1,0 @@
-"""gaitflow.report"""

@@ -1,0 +1,1 @@
+"""gaitflow.studies.adaptive_ioc"""

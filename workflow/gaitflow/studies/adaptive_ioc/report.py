@@ -1,0 +1,288 @@
+"""Tables and figures of the adaptive-IOC study (Weng et al. 2022 layout).
+
+- ``synthetic/weights.csv``: the known-weight problem, one row per initialisation and iteration
+  (``init, iteration, w1..w4, weight_error, status``);
+- ``table_comparison``: per participant and method (IOC, GA; and the measured gait's IOC): true and
+  identified weights, RMSE of hip/knee/ankle (rad) and GRF x/y (BW), Pearson r, ``dc_solves``, ``wall_s``;
+- ``table_summary``: cohort mean ± SD per method and the Wilcoxon signed-rank p (IOC vs GA, scipy);
+- ``table_correlations``: Pearson r between body mass M, dimensionless speed v/sqrt(l g), stride
+  time t_s/sqrt(l/g) and the IOC weights w1..w4 (rows M, v_hat, t_hat);
+- figures: weight error vs iteration, joint angles and GRFs vs reference, activations, RMSE before vs after.
+
+The cohort's references are generated (SYNTHETIC): every table and figure says so.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from gaitflow.studies.adaptive_ioc.walking import GRAVITY, SIGNALS
+
+__all__ = ["comparison_table", "correlation_table", "summary_table", "synthetic_weights", "write_report"]
+
+WEIGHTS = ("w1", "w2", "w3", "w4")
+
+
+def _read(path: str | Path) -> tuple[pd.DataFrame, dict[str, Any]]:
+    from gaitflow.io import read_parquet
+
+    return read_parquet(path)
+
+
+def _participant(path: str | Path) -> str:
+    return Path(path).parent.name
+
+
+def synthetic_weights(logs: Sequence[str | Path]) -> pd.DataFrame:
+    """weights.csv of the known-weight problem from the IOC iteration logs ``ioc_<init>.parquet``."""
+    frames = []
+    for path in logs:
+        table, _ = _read(path)
+        init = Path(path).stem.removeprefix("ioc_")
+        frame = table[["iteration", *WEIGHTS, "weight_error", "status"]].copy()
+        frame.insert(0, "init", init)
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(
+        columns=["init", "iteration", *WEIGHTS, "weight_error", "status"])
+
+
+def _row(participant: str, method: str, data: str, meta: Mapping[str, Any]) -> dict[str, Any]:
+    row: dict[str, Any] = {"participant": participant, "method": method, "data": data}
+    truth = meta.get("true_weights")
+    for i, w in enumerate(WEIGHTS):
+        row[f"true_{w}"] = float(truth[i]) if truth else np.nan
+        row[w] = float(meta["weights"][i])
+    if truth:
+        w = np.array([row[k] for k in WEIGHTS])
+        row["weight_error"] = float(np.linalg.norm(w - np.asarray(truth)) / np.linalg.norm(truth))
+    else:
+        row["weight_error"] = np.nan
+    errors = meta.get("errors") or {}
+    for s in SIGNALS:
+        row[f"rmse_{s}"] = errors.get(f"rmse_{s}", np.nan)
+    for s in SIGNALS:
+        row[f"r_{s}"] = errors.get(f"r_{s}", np.nan)
+    row["rmse_sum"] = errors.get("rmse_sum", np.nan)
+    before = meta.get("errors_before") or {}
+    row["rmse_sum_before"] = before.get("rmse_sum", np.nan)
+    row["dc_solves"] = int(meta["dc_solves"])
+    row["wall_s"] = float(meta["wall_s"])
+    row["status"] = str(meta.get("ioc_status") or meta.get("solver", {}).get("status", ""))
+    return row
+
+
+def comparison_table(cohort_ioc: Sequence[str | Path], cohort_ga: Sequence[str | Path],
+                     measured: Sequence[str | Path] = (), true_weights: Mapping[str, Sequence[float]] | None = None) -> pd.DataFrame:
+    """Per participant and method: weights, RMSEs, Pearson r, DC solves and wall time."""
+    rows = []
+    ga = {_participant(p): p for p in cohort_ga}
+    for path in cohort_ioc:
+        name = _participant(path)
+        _, meta = _read(path)
+        rows.append(_row(name, "IOC", "SYNTHETIC", meta))
+        if name in ga:
+            _, gmeta = _read(ga[name])
+            gmeta.setdefault("true_weights", meta.get("true_weights"))
+            if gmeta.get("true_weights") is None and true_weights and name in true_weights:
+                gmeta["true_weights"] = list(true_weights[name])
+            rows.append(_row(name, "GA", "SYNTHETIC", gmeta))
+    for path in measured:
+        _, meta = _read(path)
+        rows.append(_row(_participant(path), "IOC", "measured", meta))
+    return pd.DataFrame(rows)
+
+
+def _mean_sd(values: pd.Series) -> str:
+    v = values.dropna().to_numpy(dtype=float)
+    if v.size == 0:
+        return ""
+    sd = float(np.std(v, ddof=1)) if v.size > 1 else 0.0
+    return f"{np.mean(v):.4g} ± {sd:.3g}"
+
+
+def summary_table(comparison: pd.DataFrame) -> pd.DataFrame:
+    """Cohort (SYNTHETIC) mean ± SD of IOC and GA and the Wilcoxon signed-rank p (paired by participant)."""
+    from scipy.stats import wilcoxon
+
+    cohort = comparison[comparison["data"] == "SYNTHETIC"]
+    ioc = cohort[cohort["method"] == "IOC"].set_index("participant")
+    ga = cohort[cohort["method"] == "GA"].set_index("participant")
+    common = ioc.index.intersection(ga.index)
+    rows = []
+    for q in ("weight_error", *(f"rmse_{s}" for s in SIGNALS), *(f"r_{s}" for s in SIGNALS), "rmse_sum", "dc_solves",
+              "wall_s"):
+        a, b = ioc.loc[common, q].astype(float), ga.loc[common, q].astype(float)
+        p = np.nan
+        diff = (a - b).dropna()
+        if diff.size >= 1 and np.any(diff != 0):
+            try:
+                p = float(wilcoxon(a.loc[diff.index], b.loc[diff.index]).pvalue)
+            except ValueError:
+                p = np.nan
+        rows.append({"quantity": q, "IOC": _mean_sd(ioc[q]), "GA": _mean_sd(ga[q]), "wilcoxon_p": p,
+                     "n": int(len(common)), "data": "SYNTHETIC"})
+    return pd.DataFrame(rows)
+
+
+def correlation_table(comparison: pd.DataFrame, anthropometrics: Mapping[str, Mapping[str, Any]]) -> pd.DataFrame:
+    """Pearson r (cohort, IOC weights) among M, v_hat = v / sqrt(l g), t_hat = t_s / sqrt(l / g), w1..w4."""
+    ioc = comparison[(comparison["method"] == "IOC") & (comparison["data"] == "SYNTHETIC")].set_index("participant")
+    data = pd.DataFrame(index=ioc.index)
+    data["M"] = [float(anthropometrics[p]["body_mass_kg"]) for p in ioc.index]
+    legs = np.array([float(anthropometrics[p]["leg_length_m"]) for p in ioc.index])
+    data["v_hat"] = [float(anthropometrics[p]["walking_speed_m_s"]) for p in ioc.index] / np.sqrt(legs * GRAVITY)
+    data["t_hat"] = [float(anthropometrics[p]["stride_time_s"]) for p in ioc.index] / np.sqrt(legs / GRAVITY)
+    for w in WEIGHTS:
+        data[w] = ioc[w].astype(float)
+    corr = data.corr(method="pearson") if len(data) > 2 else pd.DataFrame(np.nan, index=data.columns,
+                                                                          columns=data.columns)
+    out = corr.loc[["M", "v_hat", "t_hat"], ["M", "v_hat", "t_hat", *WEIGHTS]]
+    out.index.name = "variable"
+    return out.reset_index()
+
+
+def _markdown(table: pd.DataFrame, title: str) -> str:
+    cols = list(table.columns)
+
+    def fmt(v: Any) -> str:
+        if isinstance(v, float):
+            return "" if math.isnan(v) else f"{v:.4g}"
+        return str(v)
+
+    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table.itertuples(index=False)]
+    return "\n".join(lines) + "\n"
+
+
+def _figures(out: Path, weights: pd.DataFrame, comparison: pd.DataFrame, solutions: Mapping[str, Mapping[str, str]],
+             references: Mapping[str, str]) -> list[Path]:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    written = []
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for init, group in weights.groupby("init"):
+        ax.plot(group["iteration"], group["weight_error"], label=init)
+    ax.set_xlabel("IOC iteration")
+    ax.set_ylabel("|w - w_true| / |w_true|")
+    ax.set_yscale("log")
+    ax.set_title("SYNTHETIC known-weight problem: weight error")
+    ax.legend(title="initialisation")
+    fig.tight_layout()
+    written.append(out / "fig_weight_error.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+
+    names = list(solutions)
+    fig, axes = plt.subplots(max(len(names), 1), 5, figsize=(16, 2.6 * max(len(names), 1)), squeeze=False)
+    for r, name in enumerate(names):
+        ref_table, ref_meta = _read(references[name])
+        label = "SYNTHETIC" if ref_meta.get("synthetic", True) else "measured"
+        mass = float(ref_meta["task"]["mass_kg"])
+        pct = 100 * ref_table["time"] / ref_table["time"].iloc[-1]
+        for c, (col, unit) in enumerate((("hip_flexion_r", "rad"), ("knee_angle_r", "rad"), ("ankle_angle_r", "rad"),
+                                         ("grf_r.fx", "BW"), ("grf_r.fy", "BW"))):
+            ax = axes[r, c]
+            scale = 1 / (mass * GRAVITY) if unit == "BW" else 1.0
+            ax.plot(pct, ref_table[f"ref.{col}"] * scale, "k-", lw=2, label="reference")
+            for method, path in solutions[name].items():
+                table, _ = _read(path)
+                ax.plot(100 * table["time"] / table["time"].iloc[-1], table[col] * scale, label=method)
+            ax.set_title(f"{name} ({label}): {col}", fontsize=8)
+            ax.set_ylabel(unit)
+            if r == len(names) - 1:
+                ax.set_xlabel("% half cycle")
+        axes[r, 0].legend(fontsize=7)
+    fig.tight_layout()
+    written.append(out / "fig_gait.png")
+    fig.savefig(written[-1], dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(1, max(len(names), 1), figsize=(4 * max(len(names), 1), 3.5), squeeze=False)
+    for c, name in enumerate(names):
+        path = solutions[name].get("IOC")
+        if path is None:
+            continue
+        table, meta = _read(path)
+        pct = 100 * table["time"] / table["time"].iloc[-1]
+        for col in [k for k in table.columns if k.endswith("_r.activation")]:
+            axes[0, c].plot(pct, table[col], label=col.split(".")[0])
+        label = "SYNTHETIC" if meta.get("synthetic", True) else "measured"
+        axes[0, c].set_title(f"{name} ({label}) IOC activations", fontsize=9)
+        axes[0, c].set_xlabel("% half cycle")
+        axes[0, c].set_ylim(0, 1)
+    axes[0, 0].legend(fontsize=6)
+    fig.tight_layout()
+    written.append(out / "fig_activations.png")
+    fig.savefig(written[-1], dpi=110)
+    plt.close(fig)
+
+    ioc = comparison[comparison["method"] == "IOC"]
+    fig, ax = plt.subplots(figsize=(max(4, 0.8 * len(ioc) + 2), 3.5))
+    x = np.arange(len(ioc))
+    ax.bar(x - 0.2, ioc["rmse_sum_before"], 0.4, label="before (initial weights)")
+    ax.bar(x + 0.2, ioc["rmse_sum"], 0.4, label="after IOC")
+    ax.set_xticks(x, [f"{p}\n{d}" for p, d in zip(ioc["participant"], ioc["data"], strict=True)], fontsize=7)
+    ax.set_ylabel("sum of RMSEs (rad + BW)")
+    ax.set_title("RMSE before vs after IOC (cohort: SYNTHETIC references)")
+    ax.legend()
+    fig.tight_layout()
+    written.append(out / "fig_rmse_before_after.png")
+    fig.savefig(written[-1], dpi=120)
+    plt.close(fig)
+    return written
+
+
+def write_report(*, synthetic: Sequence[str | Path], cohort_ioc: Sequence[str | Path], cohort_ga: Sequence[str | Path],
+                 cohort_references: Sequence[str | Path], measured: Sequence[str | Path],
+                 measured_references: Sequence[str | Path], anthropometrics: Mapping[str, Mapping[str, Any]],
+                 weights_csv: str | Path, out_dir: str | Path, eta_grid: str | Path | None = None) -> list[Path]:
+    """Write weights.csv, the tables (.csv + .md; ``table_eta_grid`` from the grid search's result,
+    empty when the step size was fixed in the config) and the four figures; returns the paths."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    Path(weights_csv).parent.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    weights = synthetic_weights(synthetic)
+    weights.to_csv(weights_csv, index=False)
+    written.append(Path(weights_csv))
+    comparison = comparison_table(cohort_ioc, cohort_ga, measured)
+    tables = {
+        "table_comparison": (comparison, "Adaptive IOC vs GA per participant (cohort references SYNTHETIC)"),
+        "table_summary": (summary_table(comparison), "Cohort summary, mean ± SD, Wilcoxon IOC vs GA (SYNTHETIC)"),
+        "table_correlations": (correlation_table(comparison, anthropometrics),
+                               "Pearson r of IOC weights with M, v_hat, t_hat (SYNTHETIC cohort)"),
+    }
+    if eta_grid is not None:
+        grid, gmeta = _read(eta_grid)
+        title = (f"Step size grid search on the SYNTHETIC known-weight problem ({gmeta['iterations']} updates each "
+                 f"from w0 = {gmeta['initial_weights']}); chosen eta = {gmeta['eta']:g}")
+    else:
+        grid, title = pd.DataFrame(columns=["eta", "final_weight_error", "best_weight_error", "solves", "status"]), \
+            "Step size fixed in the config (no grid search)"
+    tables["table_eta_grid"] = (grid, title)
+    for name, (table, title) in tables.items():
+        table.to_csv(out / f"{name}.csv", index=False)
+        (out / f"{name}.md").write_text(_markdown(table, title))
+        written += [out / f"{name}.csv", out / f"{name}.md"]
+    solutions: dict[str, dict[str, str]] = {}
+    references: dict[str, str] = {}
+    ga = {_participant(p): str(p) for p in cohort_ga}
+    for path in [*cohort_ioc, *measured]:
+        name = _participant(path)
+        solutions[name] = {"IOC": str(path), **({"GA": ga[name]} if name in ga else {})}
+    for path in [*cohort_references, *measured_references]:
+        references[_participant(path)] = str(path)
+    shown = {k: v for k, v in list(solutions.items())[:3]}
+    if measured:
+        shown[_participant(measured[0])] = solutions[_participant(measured[0])]
+    written += _figures(out, weights, comparison, shown, references)
+    return written

@@ -1,0 +1,1 @@
+"""gaitflow.studies.engine_reference"""

@@ -1,0 +1,1 @@
+"""gaitflow.studies.force_sharing"""

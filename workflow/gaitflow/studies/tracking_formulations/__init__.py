@@ -1,0 +1,1 @@
+"""gaitflow.studies.tracking_formulations"""
