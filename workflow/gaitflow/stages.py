@@ -16,3 +16,32 @@ STAGE_VERSIONS: dict[str, int] = {
     "adaptive_ioc": 2,  # 2: tracking in deg/cm, synthetic references used as they are, eta grid
     "tracking_formulations": 2,
 }
+
+
+# ---- the one stage-output type and metadata convention ------------------------------------------
+# (pandas only for type checking: the Snakefile imports this module while parsing)
+
+from collections.abc import Mapping  # noqa: E402
+from dataclasses import dataclass, field  # noqa: E402
+from typing import TYPE_CHECKING, Any  # noqa: E402
+
+if TYPE_CHECKING:
+    import pandas as pd
+
+
+@dataclass
+class StageOutput:
+    """One table a stage writes: the data, each column's unit, and the Parquet metadata
+    (``stage``, ``stage_version`` and ``config`` stamped by :func:`stage_metadata`)."""
+
+    table: pd.DataFrame
+    units: dict[str, str]
+    metadata: dict[str, Any] = field(default_factory=dict)
+
+
+def stage_metadata(stage: str, config: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
+    """The metadata every stage output carries: the stage name, its library version
+    (:data:`STAGE_VERSIONS`), the config slice the job ran with, then ``extra``."""
+    if stage not in STAGE_VERSIONS:
+        raise KeyError(f"unknown stage {stage!r}; known: {sorted(STAGE_VERSIONS)}")
+    return {"stage": stage, "stage_version": STAGE_VERSIONS[stage], "config": dict(config), **extra}
