@@ -7,7 +7,7 @@ export OMP_NUM_THREADS := 1
 export OPENBLAS_NUM_THREADS := 1
 export MKL_NUM_THREADS := 1
 
-.PHONY: setup setup-test run test bench bench-moco bench-ioc clean
+.PHONY: setup setup-test run lint test pytest bench bench-moco bench-ioc clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -30,11 +30,22 @@ setup-test: $(VENV)/.stamp-test
 run: setup
 	$(BIN)/snakemake --profile profiles/default --cores $(CORES)
 
+# Lint: ruff (configured in pyproject.toml) over the Python code, then Snakemake's linter over
+# the Snakefile and rules/.
+lint: setup-test
+	$(BIN)/ruff check
+	$(BIN)/snakemake --lint
+
+# `make test` = set-up, lint, then the test suite; `make pytest` runs the test suite alone.
 # Two workers, a test file per worker at a time (module fixtures such as the caching tests'
 # finished run are built once).
 TEST_WORKERS ?= 2
-test: setup-test
-	$(BIN)/python -m pytest tests --ignore=tests/benchmarks -n $(TEST_WORKERS) --dist loadfile
+PYTEST := $(BIN)/python -m pytest tests --ignore=tests/benchmarks -n $(TEST_WORKERS) --dist loadfile
+test: setup-test lint
+	$(PYTEST)
+
+pytest: setup-test
+	$(PYTEST)
 
 bench: setup-test
 	$(BIN)/python -m pytest tests/benchmarks -q -s
