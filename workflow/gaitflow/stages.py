@@ -5,6 +5,15 @@ library (bump the number here) reruns exactly the jobs of that stage. Kept free 
 the Snakefile reads it while parsing.
 """
 
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    import pandas as pd
+
 STAGE_VERSIONS: dict[str, int] = {
     "preprocess": 1,
     "model": 1,
@@ -20,13 +29,6 @@ STAGE_VERSIONS: dict[str, int] = {
 
 # ---- the one stage-output type and metadata convention ------------------------------------------
 # (pandas only for type checking: the Snakefile imports this module while parsing)
-
-from collections.abc import Mapping  # noqa: E402
-from dataclasses import dataclass, field  # noqa: E402
-from typing import TYPE_CHECKING, Any  # noqa: E402
-
-if TYPE_CHECKING:
-    import pandas as pd
 
 
 @dataclass
