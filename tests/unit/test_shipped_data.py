@@ -12,7 +12,7 @@ import pytest
 
 from gaitflow.errors import DataError
 from gaitflow.io import read_mat_table, read_storage, read_trc
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 from gaitflow.model.coordinates import read_coordinate_motion_types
 
 DATA = Path(__file__).resolve().parents[2] / "data"

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 from gaitflow.io.storage import Storage
 
 __all__ = ["ExternalForceSpec", "ExternalLoads", "ground_reactions", "read_external_loads"]

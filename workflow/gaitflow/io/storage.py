@@ -33,7 +33,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import read_lines
+from gaitflow.io.files import read_lines
 
 __all__ = [
     "Storage",

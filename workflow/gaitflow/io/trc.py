@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import read_lines
+from gaitflow.io.files import read_lines
 from gaitflow.io.storage import _write_text_atomic
 
 __all__ = ["MarkerTrajectories", "read_trc", "write_trc"]

@@ -22,7 +22,7 @@ import pinocchio as pin
 from scipy.optimize import least_squares
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 from gaitflow.model.osim import OsimModel
 
 __all__ = ["IKTasks", "IKResult", "inverse_kinematics", "read_ik_tasks"]

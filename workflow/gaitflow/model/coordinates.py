@@ -24,7 +24,7 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 from gaitflow.errors import DataError, ModelError
 
 __all__ = ["read_coordinate_motion_types"]

@@ -33,7 +33,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 from gaitflow.model.functions import Function, find_function, from_dict, to_dict
 
 __all__ = [

@@ -103,7 +103,7 @@ def read_expression_forces(path: str | Path) -> dict[str, PassiveTorque]:
     (a coordinate with several forces: their expressions summed). An unreadable or malformed file
     is a DataError (file, line, column); a force without coordinate or expression, an expression
     outside the supported syntax, or a file without any such force a ModelError."""
-    from gaitflow.io._files import parse_xml, xml_text
+    from gaitflow.io.files import parse_xml, xml_text
 
     path = Path(path)
     root = parse_xml(path, "OpenSimDocument", "an OpenSim model or force-set file")  # DataError: file, line, column

@@ -71,7 +71,7 @@ import pandas as pd
 import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml, xml_numbers
+from gaitflow.io.files import parse_xml, xml_numbers
 from gaitflow.io.trc import MarkerTrajectories
 from gaitflow.model.functions import Function, LinearFunction, MultiplierFunction
 from gaitflow.model.osim import GROUND, Axis, Body, OsimModel

@@ -479,7 +479,7 @@ def read_degroote_properties(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
     muscles of other types get OpenSim's DeGroote defaults (their own
     ``ignore_tendon_compliance``). Raises :class:`DataError` for a value that is not a number
     or a boolean."""
-    from gaitflow.io._files import parse_xml, xml_text
+    from gaitflow.io.files import parse_xml, xml_text
     from gaitflow.muscles.paths import _muscle_elements
     from gaitflow.muscles.wrapping import _defaults
 

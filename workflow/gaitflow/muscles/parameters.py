@@ -28,7 +28,7 @@ from pathlib import Path
 import pandas as pd
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import parse_xml, xml_text
+from gaitflow.io.files import parse_xml, xml_text
 from gaitflow.muscles.paths import _muscle_elements
 from gaitflow.muscles.wrapping import _defaults
 

@@ -48,7 +48,7 @@ from typing import Any
 import numpy as np
 
 from gaitflow.errors import ModelError
-from gaitflow.io._files import parse_xml, xml_numbers, xml_text
+from gaitflow.io.files import parse_xml, xml_numbers, xml_text
 from gaitflow.muscles import wrapping as _w
 from gaitflow.muscles.wrapping import WrapObject, read_wrap_objects
 

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from gaitflow.errors import DataError
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 
 __all__ = [
     "MultivariatePolynomial",

@@ -53,7 +53,7 @@ from typing import Union
 import numpy as np
 
 from gaitflow.errors import ModelError
-from gaitflow.io._files import parse_xml, xml_numbers, xml_text
+from gaitflow.io.files import parse_xml, xml_numbers, xml_text
 
 __all__ = [
     "NO_WRAP",

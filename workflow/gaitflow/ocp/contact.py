@@ -56,7 +56,7 @@ import numpy as np
 import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
-from gaitflow.io._files import parse_xml
+from gaitflow.io.files import parse_xml
 
 __all__ = [
     "SmoothContactParameters",
