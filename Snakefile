@@ -34,18 +34,18 @@ include: "rules/common.smk"
 include: "rules/preprocess.smk"
 include: "rules/model.smk"
 include: "rules/kinematics.smk"
+include: "rules/engine_reference.smk"
 include: "rules/tracking_formulations.smk"
-include: "rules/adaptive_ioc.smk"
 include: "rules/force_sharing.smk"
-include: "rules/report.smk"
+include: "rules/adaptive_ioc.smk"
 
 
 # Every subject's stages (preprocess, model, IK, ID, muscle geometry) of every study, without the
 # study-level solves: what the caching tests run once and then edit.
 rule subject_stages:
     input:
-        [preprocess_targets(s) for s in ("tracking_formulations", "force_sharing", "adaptive_ioc")],
-        [kinematics_targets(s) for s in ("tracking_formulations", "force_sharing", "adaptive_ioc")],
+        [preprocess_targets(s) for s in STUDIES],
+        [kinematics_targets(s) for s in STUDIES],
 
 
 rule all:

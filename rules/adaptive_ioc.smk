@@ -1,151 +1,12 @@
-# Stage: ioc. The adaptive-IOC study (Weng et al. 2022): per participant a reference gait, the
-# adaptive-reference IOC (one job per participant and initialisation) and the genetic-algorithm
-# baseline (one job per participant), then the study's tables and figures.
+# Study adaptive_ioc (Weng et al. 2022): per participant a reference gait, the adaptive-reference IOC
+# (one job per participant and initialisation) and the genetic-algorithm baseline (one job per
+# participant), then the study's tables and figures. Outputs under results/adaptive_ioc/ (per
+# participant results/adaptive_ioc/<subject>/); helpers in rules/common.smk.
 #
 # Subjects: "synthetic" (the known-weight problem on participant p01's model, 1.2 m/s, 1 Hz), the
 # SYNTHETIC cohort p01..p10 of the sheet (references predicted with the study's reported weights)
 # and the measured gait (the sheet's recorded adaptive_ioc subject, subject01: the Moco 2D
 # reference on the generic 2D model, made consistent by the tracking preprocessing).
-
-AIOC_RESULTS = "results/ioc/adaptive_ioc"
-AIOC_DATA = "data/opensim_moco_2d_walking"
-AIOC_FIGURES = ("fig_weight_error", "fig_gait", "fig_activations", "fig_rmse_before_after")
-AIOC_TABLES = ("table_comparison", "table_summary", "table_correlations", "table_eta_grid")
-
-
-wildcard_constraints:
-    init="[a-z]+",
-
-
-def aioc_config():
-    return stage_config("studies")["adaptive_ioc"]
-
-
-def aioc_cohort():
-    if not study_enabled("adaptive_ioc"):
-        return []
-    chosen = aioc_config()["cohort"]
-    synthetic = [s for s in SHEET.subjects("adaptive_ioc") if SHEET.row("adaptive_ioc", s).get("synthetic") in ("yes", True)]
-    return [s for s in synthetic if chosen is None or s in chosen]
-
-
-def aioc_measured():
-    if not study_enabled("adaptive_ioc") or not aioc_config()["measured"]:
-        return []
-    return SHEET.subjects("adaptive_ioc", with_trial=True)[:1]
-
-
-def aioc_kind(subject):
-    if subject == "synthetic":
-        return "synthetic"
-    return "measured" if subject in aioc_measured() else "cohort"
-
-
-def aioc_model_subject(subject):
-    """Whose scaled model a job uses (None: the generic 2D model)."""
-    kind = aioc_kind(subject)
-    if kind == "synthetic":
-        return aioc_config()["synthetic"]["participant"]
-    return None if kind == "measured" else subject
-
-
-def aioc_inputs(wildcards):
-    files = {"generic": f"{AIOC_DATA}/2D_gait.osim", "coordinates": f"{AIOC_DATA}/referenceCoordinates.sto",
-             "grf": f"{AIOC_DATA}/referenceGRF.sto", "loads": f"{AIOC_DATA}/referenceGRF.xml"}
-    if aioc_config()["passive_torques"]["enabled"]:
-        files["passive"] = aioc_config()["passive_torques"]["file"]
-    owner = aioc_model_subject(wildcards.subject)
-    if owner is not None:
-        files["generic"] = SHEET.row("adaptive_ioc", owner)["model_file"]
-        base = f"results/model/adaptive_ioc/{owner}"
-        files.update(model=f"{base}/model.json", muscles=f"{base}/muscles.json", parameters=f"{base}/muscles.parquet")
-    return files
-
-
-def aioc_subject(wildcards):
-    """The sheet values a job uses (of the participant whose model it runs)."""
-    owner = aioc_model_subject(wildcards.subject)
-    if owner is None:
-        return {}
-    row = SHEET.row("adaptive_ioc", owner)
-    return {k: row[k] for k in ("body_mass_kg", "leg_length_m", "walking_speed_m_s", "stride_time_s")}
-
-
-def aioc_true_weights(wildcards):
-    kind = aioc_kind(wildcards.subject)
-    if kind == "synthetic":
-        return list(aioc_config()["synthetic"]["true_weights"])
-    if kind == "cohort":
-        return list(aioc_config()["true_weights"][wildcards.subject])
-    return None
-
-
-def aioc_initial_weights(wildcards):
-    if wildcards.init == "ones":
-        return list(aioc_config()["ioc"]["initial_weights"])
-    return list(aioc_config()["synthetic"]["initial_weights"][wildcards.init])
-
-
-def aioc_max_iterations(wildcards):
-    cfg = aioc_config()
-    return cfg["synthetic"]["max_iterations"] if wildcards.subject == "synthetic" else cfg["ioc"]["max_iterations"]
-
-
-def aioc_settings(*sections, with_eta=True):
-    """The study settings a job uses: ``sections`` plus the synthetic task (not its iteration
-    counts or initialisations, which reach the jobs that use them as their own params). Without
-    ``with_eta`` the ioc section leaves out the step size (the eta grid chooses it)."""
-    cfg = aioc_config()
-    out = {k: cfg[k] for k in ("n_intervals", "max_iter", "surrogates", "tracking", *sections)}
-    if cfg["passive_torques"]["enabled"]:  # (off: no key, so the default config's params stay as they were)
-        out["passive_torques"] = cfg["passive_torques"]
-    if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
-        dropped = ("max_iterations", "initial_weights") if with_eta else ("max_iterations", "initial_weights", "eta")
-        out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in dropped}
-    if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights
-        out["ioc"] = {"initial_weights": cfg["ioc"]["initial_weights"]}
-    out["synthetic"] = {k: cfg["synthetic"][k] for k in ("participant", "speed_m_s", "stride_frequency_hz")}
-    return out
-
-
-def aioc_eta_auto():
-    return aioc_config()["ioc"]["eta"] == "auto"
-
-
-def aioc_eta_input(wildcards):
-    """The eta grid's result, when the step size is ``auto``."""
-    return {"eta_grid": f"{AIOC_RESULTS}/synthetic/eta_grid.parquet"} if aioc_eta_auto() else {}
-
-
-def aioc_eta_grid_params():
-    cfg = aioc_config()
-    grid = cfg["eta_grid"]
-    if grid["init"] not in cfg["synthetic"]["initial_weights"]:
-        raise ValueError(f"config key studies.adaptive_ioc.eta_grid.init: {grid['init']!r} is not a key of "
-                         f"studies.adaptive_ioc.synthetic.initial_weights ({sorted(cfg['synthetic']['initial_weights'])})")
-    return {"etas": list(grid["etas"]), "iterations": int(grid["iterations"]),
-            "initial_weights": list(cfg["synthetic"]["initial_weights"][grid["init"]]),
-            "true_weights": list(cfg["synthetic"]["true_weights"])}
-
-
-def aioc_report_inputs(wildcards):
-    cfg = aioc_config()
-    inits = sorted(cfg["synthetic"]["initial_weights"])
-    return {
-        "synthetic": expand(f"{AIOC_RESULTS}/synthetic/ioc_{{init}}.parquet", init=inits),
-        "cohort_ioc": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_cohort()),
-        "cohort_ga": expand(f"{AIOC_RESULTS}/{{s}}/ga_solution.parquet", s=aioc_cohort()),
-        "cohort_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_cohort()),
-        "measured": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_measured()),
-        "measured_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_measured()),
-        **aioc_eta_input(wildcards),
-    }
-
-
-def aioc_report_params():
-    """Sheet anthropometrics of the cohort (for the correlation table)."""
-    return {s: {k: SHEET.row("adaptive_ioc", s)[k] for k in ("body_mass_kg", "leg_length_m", "walking_speed_m_s",
-                                                              "stride_time_s")} for s in aioc_cohort()}
 
 
 rule adaptive_ioc_reference:
@@ -160,9 +21,9 @@ rule adaptive_ioc_reference:
         settings=lambda w: aioc_settings(),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
-        "logs/adaptive_ioc_reference/{subject}.log",
+        "logs/adaptive_ioc/reference/{subject}.log",
     benchmark:
-        "benchmarks/adaptive_ioc_reference/{subject}.tsv"
+        "benchmarks/adaptive_ioc/reference/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
@@ -185,9 +46,9 @@ rule adaptive_ioc_eta_grid:
         settings=lambda w: aioc_settings("ioc", with_eta=False),  # the grid chooses eta: not a param of it
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
-        "logs/adaptive_ioc_eta_grid/{subject}.log",
+        "logs/adaptive_ioc/eta_grid/{subject}.log",
     benchmark:
-        "benchmarks/adaptive_ioc_eta_grid/{subject}.tsv"
+        "benchmarks/adaptive_ioc/eta_grid/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
@@ -213,9 +74,9 @@ rule adaptive_ioc_run:
         settings=lambda w: aioc_settings("ioc"),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
-        "logs/adaptive_ioc_run/{subject}_{init}.log",
+        "logs/adaptive_ioc/run/{subject}_{init}.log",
     benchmark:
-        "benchmarks/adaptive_ioc_run/{subject}_{init}.tsv"
+        "benchmarks/adaptive_ioc/run/{subject}_{init}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
@@ -237,9 +98,9 @@ rule adaptive_ioc_ga:
         settings=lambda w: aioc_settings("ga"),
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
-        "logs/adaptive_ioc_ga/{subject}.log",
+        "logs/adaptive_ioc/ga/{subject}.log",
     benchmark:
-        "benchmarks/adaptive_ioc_ga/{subject}.tsv"
+        "benchmarks/adaptive_ioc/ga/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=4000,
@@ -252,15 +113,17 @@ rule adaptive_ioc_report:
     input:
         unpack(aioc_report_inputs),
     output:
-        weights="results/adaptive_ioc/synthetic/weights.csv",
-        tables=expand("results/adaptive_ioc/{table}.{ext}", table=AIOC_TABLES, ext=("csv", "md")),
-        figures=expand("results/adaptive_ioc/{figure}.png", figure=AIOC_FIGURES),
+        weights=f"{AIOC_RESULTS}/synthetic/weights.csv",
+        tables=expand(f"{AIOC_RESULTS}/{{table}}.{{ext}}", table=AIOC_TABLES, ext=("csv", "md")),
+        figures=expand(f"{AIOC_RESULTS}/{{figure}}.png", figure=AIOC_FIGURES),
     params:
         anthropometrics=aioc_report_params(),
         true_weights=lambda w: aioc_config()["true_weights"],
         stage_version=STAGE_VERSIONS["adaptive_ioc"],
     log:
-        "logs/adaptive_ioc_report/report.log",
+        "logs/adaptive_ioc/report.log",
+    benchmark:
+        "benchmarks/adaptive_ioc/report.tsv"
     threads: 1
     resources:
         mem_mb=2000,

@@ -1,17 +1,26 @@
-# Helpers only: input functions and per-subject params. No rules here.
+# Helpers only: constants, input functions and params functions of every rule file. No rules here
+# (snakemake --lint wants functions apart from rules). A job's params hold exactly the values its
+# script uses, so editing a value reruns the jobs that use it and no others.
 # A subject's jobs read only that subject's row of the sheet (SHEET, validated in the Snakefile),
 # so editing one row reruns that subject alone.
 
 import math
 
 from gaitflow.config import SUBJECT_FILE_COLUMNS, has_trial
+from gaitflow.stages import STAGE_VERSIONS
 
+#: Studies with per-subject stages (results/<stage>/<study>/<subject>/...). Each study's own
+#: outputs go under results/<study>/, its logs under logs/<study>/, its benchmarks under
+#: benchmarks/<study>/ (engine_reference too, which has no subjects).
 STUDIES = ("tracking_formulations", "force_sharing", "adaptive_ioc")
 
 
 wildcard_constraints:
     study="|".join(STUDIES),
     subject="[A-Za-z0-9][A-Za-z0-9_.-]*",
+    init="[a-z]+",
+    reference="consistent|inconsistent|measured",
+    phase="stance|swing",
 
 
 def study_enabled(study):
@@ -36,6 +45,8 @@ def stage_config(section):
     """The config section a stage uses, in canonical form (for params:)."""
     return canonical(config[section])
 
+
+# ---- per-subject stages: preprocess, model, kinematics, muscles -----------------------------------
 
 #: Sheet columns each stage reads (so editing e.g. `notes` or `height_m` reruns only what uses it).
 STAGE_COLUMNS = {
@@ -104,3 +115,310 @@ def kinematics_targets(study):
         subject=trial_subjects(study),
         table=("ik", "id"),
     ) + expand("results/muscles/{study}/{subject}/geometry.parquet", study=study, subject=trial_subjects(study))
+
+
+# ---- study engine_reference (rules/engine_reference.smk) ------------------------------------------
+# The engine's reference problems; config section `collocation`, one sub-section per problem.
+
+ER_RESULTS = "results/engine_reference"
+ER_PROBLEMS = ("track_2d", "predict_2d", "track_3d")
+
+
+def engine_reference_settings(problem):
+    """The settings of one reference problem (its own sub-section only)."""
+    return stage_config("collocation")[problem]
+
+
+# ---- study tracking_formulations (rules/tracking_formulations.smk) --------------------------------
+# Eight formulations x two pelvis-residual tolerances x five initial guesses per trial. One job per
+# (trial, formulation): the NLP is built once and solved ten times (tolerances are NLP parameters);
+# each run is its own Parquet. Trials: the study's subjects and the synthetic crutch trial.
+
+TF_RESULTS = "results/tracking_formulations"
+TF_FORMULATIONS = ("A1", "A2", "B1", "B2", "C1", "C2", "D1", "D2")
+TF_TOLERANCES = ("half", "full")
+TF_GUESSES = ("data", "decimated", "mean", "random10", "random100")
+TF_FIGURES = ("coordinates", "reactions", "torques", "convergence")
+
+# The settings keys each job's library calls read (formulations.run_formulation and
+# subject_reference, crutches.prepare_model, make_crutch_trial and crutch_reference), so that an
+# edit reruns only the jobs that read the edited key.
+#: run_formulation (build, tolerances, guesses) and prepare_model (locked coordinates, attachments)
+TF_SOLVE_KEYS = ("n_intervals", "scheme", "max_iter", "scaling", "error_bounds", "weights", "reaction_bounds",
+                 "full_tolerance", "guesses", "locked", "orthoses", "crutches")
+#: a recorded trial's solve: + subject_reference (the analysed cycle window)
+TF_SUBJECT_SOLVE_KEYS = (*TF_SOLVE_KEYS, "cycle_side", "window_s")
+#: the crutch trial's generation (make_crutch_trial): its own sub-section, the source trial's window,
+#: the braced model and the one full-tolerance solve (data guess, default reaction bounds)
+TF_CRUTCH_TRIAL_KEYS = ("crutch_trial", "cycle_side", "window_s", "locked", "orthoses", "crutches", "n_intervals",
+                        "scheme", "max_iter", "scaling", "error_bounds", "weights", "full_tolerance")
+#: the table rule
+TF_TABLE_KEYS = ("same_solution_tol",)
+
+
+def tf_config():
+    return stage_config("studies")["tracking_formulations"]
+
+
+def tf_crutch_trial():
+    """Name of the synthetic crutch trial, or None when it is off."""
+    ct = config["studies"]["tracking_formulations"]["crutch_trial"]
+    return ct["name"] if study_enabled("tracking_formulations") and ct["enabled"] else None
+
+
+def tf_trials():
+    return list(trial_subjects("tracking_formulations")) + ([tf_crutch_trial()] if tf_crutch_trial() else [])
+
+
+def tf_pick(keys, *, crutch_trial):
+    """The study settings under ``keys``. For the crutch trial's jobs the orthoses and crutches are
+    always on, so their ``enabled`` switches (the shipped trial's) are left out."""
+    cfg = tf_config()
+    out = {k: cfg[k] for k in keys if k in cfg}
+    if crutch_trial:
+        for k in ("orthoses", "crutches"):
+            if k in out:
+                out[k] = {kk: v for kk, v in out[k].items() if kk != "enabled"}
+    return out
+
+
+def tf_solve_settings(wildcards):
+    """A solve job's settings: the crutch trial's or a recorded trial's keys."""
+    if wildcards.trial == tf_crutch_trial():
+        return tf_pick(TF_SOLVE_KEYS, crutch_trial=True)
+    return tf_pick(TF_SUBJECT_SOLVE_KEYS, crutch_trial=False)
+
+
+def tf_crutch_trial_settings(wildcards):
+    return tf_pick(TF_CRUTCH_TRIAL_KEYS, crutch_trial=True)
+
+
+def tf_table_settings(wildcards):
+    return tf_pick(TF_TABLE_KEYS, crutch_trial=False)
+
+
+def tf_subject_inputs(subject):
+    return {
+        "model": f"results/model/tracking_formulations/{subject}/model.json",
+        "trial": f"results/preprocess/tracking_formulations/{subject}/trial.parquet",
+        "events": f"results/preprocess/tracking_formulations/{subject}/events.parquet",
+        "ik": f"results/kinematics/tracking_formulations/{subject}/ik.parquet",
+        "id": f"results/kinematics/tracking_formulations/{subject}/id.parquet",
+        "residuals": f"results/kinematics/tracking_formulations/{subject}/residuals.parquet",
+    }
+
+
+def tf_solve_inputs(wildcards):
+    if wildcards.trial == tf_crutch_trial():
+        d = f"{TF_RESULTS}/{wildcards.trial}/trial"
+        source = config["studies"]["tracking_formulations"]["crutch_trial"]["source"]
+        return {"model": f"results/model/tracking_formulations/{source}/model.json", "markers": f"{d}/markers.trc",
+                "grf": f"{d}/grf.mot", "loads": f"{d}/external_loads.xml", "coordinates": f"{d}/coordinates.parquet"}
+    return tf_subject_inputs(wildcards.trial)
+
+
+def tf_crutch_inputs(wildcards):
+    return tf_subject_inputs(config["studies"]["tracking_formulations"]["crutch_trial"]["source"])
+
+
+def tf_runs(wildcards):
+    """The 80 run files of a trial (8 formulations x 2 tolerances x 5 guesses)."""
+    return expand(f"{TF_RESULTS}/{wildcards.trial}/{{formulation}}_{{tolerance}}_{{guess}}.parquet",
+                  formulation=TF_FORMULATIONS, tolerance=TF_TOLERANCES, guess=TF_GUESSES)
+
+
+# ---- study force_sharing (rules/force_sharing.smk) ------------------------------------------------
+# Muscle force sharing by IOC (Becanovic et al. 2022): per dataset frames -> reference forces -> one
+# IOC job per reference and phase -> tables and figures; plus the three-muscle counterexample.
+
+FS_RESULTS = "results/force_sharing"
+FS_PHASES = ("stance", "swing")
+FS_TABLES = ("table_objectives", "table_weights", "table_stiffness", "emg_correlation")
+FS_FIGURES = ("forces", "rmse_by_objective", "stiffness")
+
+
+def fs_config():
+    return stage_config("studies")["force_sharing"]
+
+
+def fs_settings(wildcards):
+    """The study settings a subject's jobs use: only that subject's muscle list and file."""
+    settings = fs_config()
+    settings["muscles"] = {k: v for k, v in settings["muscles"].items() if k == wildcards.subject}
+    settings["reference_files"] = {k: v for k, v in settings["reference_files"].items() if k == wildcards.subject}
+    return settings
+
+
+def fs_subjects():
+    return trial_subjects("force_sharing")
+
+
+def fs_references(subject):
+    refs = list(fs_config()["references"])
+    if subject in fs_config()["reference_files"] and "measured" not in refs:
+        refs.append("measured")
+    return refs
+
+
+def fs_measured(wildcards):
+    files = fs_config()["reference_files"]
+    return {"measured": files[wildcards.subject]} if wildcards.subject in files else {}
+
+
+def fs_identified(wildcards):
+    refs = fs_references(wildcards.subject)
+    return {
+        "weights": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_weights.parquet",
+                          subject=wildcards.subject, reference=refs, phase=FS_PHASES),
+        "predictions": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_predictions.parquet",
+                              subject=wildcards.subject, reference=refs, phase=FS_PHASES),
+    }
+
+
+def force_sharing_targets():
+    if not study_enabled("force_sharing"):
+        return []
+    return [f"{FS_RESULTS}/counterexample.csv", f"{FS_RESULTS}/counterexample.png"] + expand(
+        f"{FS_RESULTS}/{{subject}}/{{name}}", subject=fs_subjects(),
+        name=[f"{t}.{ext}" for t in FS_TABLES for ext in ("csv", "md")] + [f"{f}.png" for f in FS_FIGURES])
+
+
+# ---- study adaptive_ioc (rules/adaptive_ioc.smk) --------------------------------------------------
+# The adaptive-reference IOC (Weng et al. 2022): per participant a reference gait, the IOC (one job
+# per participant and initialisation) and the GA baseline, then the study's tables and figures.
+
+AIOC_RESULTS = "results/adaptive_ioc"
+AIOC_DATA = "data/opensim_moco_2d_walking"
+AIOC_FIGURES = ("fig_weight_error", "fig_gait", "fig_activations", "fig_rmse_before_after")
+AIOC_TABLES = ("table_comparison", "table_summary", "table_correlations", "table_eta_grid")
+
+
+def aioc_config():
+    return stage_config("studies")["adaptive_ioc"]
+
+
+def aioc_cohort():
+    if not study_enabled("adaptive_ioc"):
+        return []
+    chosen = aioc_config()["cohort"]
+    synthetic = [s for s in SHEET.subjects("adaptive_ioc") if SHEET.row("adaptive_ioc", s).get("synthetic") in ("yes", True)]
+    return [s for s in synthetic if chosen is None or s in chosen]
+
+
+def aioc_measured():
+    if not study_enabled("adaptive_ioc") or not aioc_config()["measured"]:
+        return []
+    return SHEET.subjects("adaptive_ioc", with_trial=True)[:1]
+
+
+def aioc_kind(subject):
+    if subject == "synthetic":
+        return "synthetic"
+    return "measured" if subject in aioc_measured() else "cohort"
+
+
+def aioc_model_subject(subject):
+    """Whose scaled model a job uses (None: the generic 2D model)."""
+    kind = aioc_kind(subject)
+    if kind == "synthetic":
+        return aioc_config()["synthetic"]["participant"]
+    return None if kind == "measured" else subject
+
+
+def aioc_inputs(wildcards):
+    files = {"generic": f"{AIOC_DATA}/2D_gait.osim", "coordinates": f"{AIOC_DATA}/referenceCoordinates.sto",
+             "grf": f"{AIOC_DATA}/referenceGRF.sto", "loads": f"{AIOC_DATA}/referenceGRF.xml"}
+    if aioc_config()["passive_torques"]["enabled"]:
+        files["passive"] = aioc_config()["passive_torques"]["file"]
+    owner = aioc_model_subject(wildcards.subject)
+    if owner is not None:
+        files["generic"] = SHEET.row("adaptive_ioc", owner)["model_file"]
+        base = f"results/model/adaptive_ioc/{owner}"
+        files.update(model=f"{base}/model.json", muscles=f"{base}/muscles.json", parameters=f"{base}/muscles.parquet")
+    return files
+
+
+def aioc_subject(wildcards):
+    """The sheet values a job uses (of the participant whose model it runs)."""
+    owner = aioc_model_subject(wildcards.subject)
+    if owner is None:
+        return {}
+    row = SHEET.row("adaptive_ioc", owner)
+    return {k: row[k] for k in ("body_mass_kg", "leg_length_m", "walking_speed_m_s", "stride_time_s")}
+
+
+def aioc_true_weights(wildcards):
+    kind = aioc_kind(wildcards.subject)
+    if kind == "synthetic":
+        return list(aioc_config()["synthetic"]["true_weights"])
+    if kind == "cohort":
+        return list(aioc_config()["true_weights"][wildcards.subject])
+    return None
+
+
+def aioc_initial_weights(wildcards):
+    if wildcards.init == "ones":
+        return list(aioc_config()["ioc"]["initial_weights"])
+    return list(aioc_config()["synthetic"]["initial_weights"][wildcards.init])
+
+
+def aioc_max_iterations(wildcards):
+    cfg = aioc_config()
+    return cfg["synthetic"]["max_iterations"] if wildcards.subject == "synthetic" else cfg["ioc"]["max_iterations"]
+
+
+def aioc_settings(*sections, with_eta=True):
+    """The study settings a job uses: ``sections`` plus the synthetic task (not its iteration
+    counts or initialisations, which reach the jobs that use them as their own params). Without
+    ``with_eta`` the ioc section leaves out the step size (the eta grid chooses it)."""
+    cfg = aioc_config()
+    out = {k: cfg[k] for k in ("n_intervals", "max_iter", "surrogates", "tracking", *sections)}
+    if cfg["passive_torques"]["enabled"]:  # (off: no key, so the default config's params stay as they were)
+        out["passive_torques"] = cfg["passive_torques"]
+    if "ioc" in out:  # the iteration count arrives as its own param (synthetic or cohort)
+        dropped = ("max_iterations", "initial_weights") if with_eta else ("max_iterations", "initial_weights", "eta")
+        out["ioc"] = {k: v for k, v in cfg["ioc"].items() if k not in dropped}
+    if "ga" in out:  # the GA's base solution is the prediction at the IOC's initial weights
+        out["ioc"] = {"initial_weights": cfg["ioc"]["initial_weights"]}
+    out["synthetic"] = {k: cfg["synthetic"][k] for k in ("participant", "speed_m_s", "stride_frequency_hz")}
+    return out
+
+
+def aioc_eta_auto():
+    return aioc_config()["ioc"]["eta"] == "auto"
+
+
+def aioc_eta_input(wildcards):
+    """The eta grid's result, when the step size is ``auto``."""
+    return {"eta_grid": f"{AIOC_RESULTS}/synthetic/eta_grid.parquet"} if aioc_eta_auto() else {}
+
+
+def aioc_eta_grid_params():
+    cfg = aioc_config()
+    grid = cfg["eta_grid"]
+    if grid["init"] not in cfg["synthetic"]["initial_weights"]:
+        raise ValueError(f"config key studies.adaptive_ioc.eta_grid.init: {grid['init']!r} is not a key of "
+                         f"studies.adaptive_ioc.synthetic.initial_weights ({sorted(cfg['synthetic']['initial_weights'])})")
+    return {"etas": list(grid["etas"]), "iterations": int(grid["iterations"]),
+            "initial_weights": list(cfg["synthetic"]["initial_weights"][grid["init"]]),
+            "true_weights": list(cfg["synthetic"]["true_weights"])}
+
+
+def aioc_report_inputs(wildcards):
+    cfg = aioc_config()
+    inits = sorted(cfg["synthetic"]["initial_weights"])
+    return {
+        "synthetic": expand(f"{AIOC_RESULTS}/synthetic/ioc_{{init}}.parquet", init=inits),
+        "cohort_ioc": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_cohort()),
+        "cohort_ga": expand(f"{AIOC_RESULTS}/{{s}}/ga_solution.parquet", s=aioc_cohort()),
+        "cohort_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_cohort()),
+        "measured": expand(f"{AIOC_RESULTS}/{{s}}/ioc_ones_solution.parquet", s=aioc_measured()),
+        "measured_references": expand(f"{AIOC_RESULTS}/{{s}}/reference.parquet", s=aioc_measured()),
+        **aioc_eta_input(wildcards),
+    }
+
+
+def aioc_report_params():
+    """Sheet anthropometrics of the cohort (for the correlation table)."""
+    return {s: {k: SHEET.row("adaptive_ioc", s)[k] for k in ("body_mass_kg", "leg_length_m", "walking_speed_m_s",
+                                                              "stride_time_s")} for s in aioc_cohort()}

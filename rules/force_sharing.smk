@@ -1,66 +1,9 @@
-# Study target: force_sharing (Becanovic et al. 2022): muscle force sharing by inverse optimal
-# control, bilevel vs inverse KKT, on every force_sharing subject of the sheet (ceinms_s06,
-# rajagopal_walk). Per dataset: frames (A_t, tau_t, force bounds) -> reference forces (SYNTHETIC
-# consistent/inconsistent, or measured from studies.force_sharing.reference_files) -> one IOC job
-# per reference and phase -> tables and figures; plus the three-muscle counterexample.
-
-FS_RESULTS = "results/force_sharing"
-FS_PHASES = ("stance", "swing")
-
-
-wildcard_constraints:
-    reference="consistent|inconsistent|measured",
-    phase="stance|swing",
-
-
-def fs_config():
-    return stage_config("studies")["force_sharing"]
-
-
-def fs_settings(wildcards):
-    """The study settings a subject's jobs use: only that subject's muscle list and file."""
-    settings = fs_config()
-    settings["muscles"] = {k: v for k, v in settings["muscles"].items() if k == wildcards.subject}
-    settings["reference_files"] = {k: v for k, v in settings["reference_files"].items() if k == wildcards.subject}
-    return settings
-
-
-def fs_subjects():
-    return trial_subjects("force_sharing")
-
-
-def fs_references(subject):
-    refs = list(fs_config()["references"])
-    if subject in fs_config()["reference_files"] and "measured" not in refs:
-        refs.append("measured")
-    return refs
-
-
-def fs_measured(wildcards):
-    files = fs_config()["reference_files"]
-    return {"measured": files[wildcards.subject]} if wildcards.subject in files else {}
-
-
-def fs_identified(wildcards):
-    refs = fs_references(wildcards.subject)
-    return {
-        "weights": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_weights.parquet",
-                          subject=wildcards.subject, reference=refs, phase=FS_PHASES),
-        "predictions": expand(f"{FS_RESULTS}/{{subject}}/identify/{{reference}}_{{phase}}_predictions.parquet",
-                              subject=wildcards.subject, reference=refs, phase=FS_PHASES),
-    }
-
-
-FS_TABLES = ("table_objectives", "table_weights", "table_stiffness", "emg_correlation")
-FS_FIGURES = ("forces", "rmse_by_objective", "stiffness")
-
-
-def force_sharing_targets():
-    if not study_enabled("force_sharing"):
-        return []
-    return [f"{FS_RESULTS}/counterexample.csv", f"{FS_RESULTS}/counterexample.png"] + expand(
-        f"{FS_RESULTS}/{{subject}}/{{name}}", subject=fs_subjects(),
-        name=[f"{t}.{ext}" for t in FS_TABLES for ext in ("csv", "md")] + [f"{f}.png" for f in FS_FIGURES])
+# Study force_sharing (Becanovic et al. 2022): muscle force sharing by inverse optimal control,
+# bilevel vs inverse KKT, on every force_sharing subject of the sheet (ceinms_s06, rajagopal_walk).
+# Per dataset: frames (A_t, tau_t, force bounds) -> reference forces (SYNTHETIC consistent/
+# inconsistent, or measured from studies.force_sharing.reference_files) -> one IOC job per reference
+# and phase -> tables and figures; plus the three-muscle counterexample. Outputs under
+# results/force_sharing/; helpers in rules/common.smk.
 
 
 rule force_sharing_frames:
@@ -78,9 +21,9 @@ rule force_sharing_frames:
         settings=fs_settings,
         stage_version=STAGE_VERSIONS["force_sharing"],
     log:
-        "logs/force_sharing_frames/{subject}.log",
+        "logs/force_sharing/frames/{subject}.log",
     benchmark:
-        "benchmarks/force_sharing_frames/{subject}.tsv"
+        "benchmarks/force_sharing/frames/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -99,9 +42,9 @@ rule force_sharing_reference:
         settings=fs_settings,
         stage_version=STAGE_VERSIONS["force_sharing"],
     log:
-        "logs/force_sharing_reference/{subject}.log",
+        "logs/force_sharing/reference/{subject}.log",
     benchmark:
-        "benchmarks/force_sharing_reference/{subject}.tsv"
+        "benchmarks/force_sharing/reference/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -121,9 +64,9 @@ rule force_sharing_identify:
         settings=fs_settings,
         stage_version=STAGE_VERSIONS["force_sharing"],
     log:
-        "logs/force_sharing_identify/{subject}/{reference}_{phase}.log",
+        "logs/force_sharing/identify/{subject}/{reference}_{phase}.log",
     benchmark:
-        "benchmarks/force_sharing_identify/{subject}/{reference}_{phase}.tsv"
+        "benchmarks/force_sharing/identify/{subject}/{reference}_{phase}.tsv"
     threads: 1
     resources:
         mem_mb=3000,
@@ -144,9 +87,9 @@ rule force_sharing_report:
         main_reference=lambda w: "measured" if "measured" in fs_references(w.subject) else fs_references(w.subject)[-1],
         stage_version=STAGE_VERSIONS["force_sharing"],
     log:
-        "logs/force_sharing_report/{subject}.log",
+        "logs/force_sharing/report/{subject}.log",
     benchmark:
-        "benchmarks/force_sharing_report/{subject}.tsv"
+        "benchmarks/force_sharing/report/{subject}.tsv"
     threads: 1
     resources:
         mem_mb=2000,
@@ -163,9 +106,9 @@ rule force_sharing_counterexample:
         settings=lambda w: {"counterexample": fs_config()["counterexample"]},
         stage_version=STAGE_VERSIONS["force_sharing"],
     log:
-        "logs/force_sharing_counterexample/counterexample.log",
+        "logs/force_sharing/counterexample.log",
     benchmark:
-        "benchmarks/force_sharing_counterexample/counterexample.tsv"
+        "benchmarks/force_sharing/counterexample.tsv"
     threads: 1
     resources:
         mem_mb=1000,

@@ -1,8 +1,6 @@
 # Stage: model. The subject's OpenSim model, scaled as its data allow, saved as gaitflow's JSON
 # model description (Pinocchio is rebuilt from it without re-parsing XML).
 
-from gaitflow.stages import STAGE_VERSIONS
-
 
 rule scale_model:
     input:

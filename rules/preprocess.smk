@@ -1,7 +1,5 @@
 # Stage: preprocess. Raw trial files of one subject -> trial.parquet (+ events, cycles).
 
-from gaitflow.stages import STAGE_VERSIONS
-
 
 rule preprocess_trial:
     input:

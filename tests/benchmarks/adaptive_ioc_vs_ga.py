@@ -1,7 +1,7 @@
 """Adaptive IOC against the genetic algorithm at the study's settings, for chosen participants:
 100 IOC updates from w = 1 and the GA with population 40 (generation cap optional), both on the
 participant's SYNTHETIC reference of `snakemake adaptive_ioc` (run that first: this reads
-results/model/adaptive_ioc/<p>/ and results/ioc/adaptive_ioc/<p>/reference.parquet).
+results/model/adaptive_ioc/<p>/ and results/adaptive_ioc/<p>/reference.parquet).
 
     python -m tests.benchmarks.adaptive_ioc_vs_ga --participants p04 [--generations 10] [--method both]
 
@@ -49,7 +49,7 @@ def main() -> None:
     if eta is None:
         from gaitflow.io import read_parquet
 
-        eta = float(read_parquet(ROOT / "results/ioc/adaptive_ioc/synthetic/eta_grid.parquet")[1]["eta"])
+        eta = float(read_parquet(ROOT / "results/adaptive_ioc/synthetic/eta_grid.parquet")[1]["eta"])
     settings = _settings(cfg, args.generations, eta)
     for p in args.participants:
         row = sheet.row("adaptive_ioc", p)
@@ -57,7 +57,7 @@ def main() -> None:
         base = ROOT / f"results/model/adaptive_ioc/{p}"
         inputs = {"generic": str(ROOT / row["model_file"]), "model": str(base / "model.json"),
                   "muscles": str(base / "muscles.json"), "parameters": str(base / "muscles.parquet"),
-                  "reference": str(ROOT / f"results/ioc/adaptive_ioc/{p}/reference.parquet")}
+                  "reference": str(ROOT / f"results/adaptive_ioc/{p}/reference.parquet")}
         truth = np.asarray(cfg["studies"]["adaptive_ioc"]["true_weights"][p], dtype=float)
         runs = {"ioc": lambda: run_ioc("cohort", inputs, subject, settings, settings["ioc"]["initial_weights"],
                                        args.iterations, truth, eta=eta),

@@ -59,8 +59,8 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
     root = small_workflow.root
     (root / "config/small.yaml").write_text(SMALL)
     # two invocations (each within the runner's timeout): the reference chain, then the IOC job
-    small_workflow.snakemake("results/ioc/adaptive_ioc/synthetic/reference.parquet", "--configfile", "config/small.yaml")
-    target = "results/ioc/adaptive_ioc/synthetic/ioc_mixed.parquet"
+    small_workflow.snakemake("results/adaptive_ioc/synthetic/reference.parquet", "--configfile", "config/small.yaml")
+    target = "results/adaptive_ioc/synthetic/ioc_mixed.parquet"
     small_workflow.snakemake(target, "--configfile", "config/small.yaml")
     log, meta = read_parquet(root / target)
     assert meta["synthetic"] is True and meta["true_weights"] == [0.5, 0.5, 0.5, 0.5]
@@ -80,7 +80,7 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
     np.testing.assert_allclose(log["weight_error"], np.linalg.norm(w - 0.5, axis=1) / 1.0, rtol=1e-10)
     assert log["solves"].iloc[-1] == 6 and meta["dc_solves"] == 8
     # the final prediction: symmetric half cycle at the study's 1.2 m/s, 0.5 s
-    solution, smeta = read_parquet(root / "results/ioc/adaptive_ioc/synthetic/ioc_mixed_solution.parquet")
+    solution, smeta = read_parquet(root / "results/adaptive_ioc/synthetic/ioc_mixed_solution.parquet")
     assert smeta["solver"]["success"] and smeta["units"]["grf_r.fy"] == "N"
     coords = [c for c in solution.columns if "." not in c and c != "time"]
     assert solution["time"].iloc[-1] == pytest.approx(0.5)

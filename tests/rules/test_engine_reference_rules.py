@@ -13,9 +13,9 @@ from tests.workflow_copy import Workflow
 
 pytestmark = pytest.mark.snakemake
 
-TRACK_2D = "results/collocation/reference/track_2d/solution.parquet"
-PREDICT_2D = "results/collocation/reference/predict_2d/solution.parquet"
-TRACK_3D = "results/collocation/reference/track_3d/solution.parquet"
+TRACK_2D = "results/engine_reference/track_2d/solution.parquet"
+PREDICT_2D = "results/engine_reference/predict_2d/solution.parquet"
+TRACK_3D = "results/engine_reference/track_3d/solution.parquet"
 
 
 @pytest.fixture(scope="module")

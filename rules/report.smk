@@ -1,1 +1,0 @@
-# Stage: report. Rules arrive with their issue (see README, 'Status').
