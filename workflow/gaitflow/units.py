@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-__all__ = ["solution_units"]
+__all__ = ["coordinate_units", "force_sharing_frame_units", "generalized_force_units", "grf_units", "solution_units"]
 
 
 def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict[str, str]:  # noqa: ANN001 - OsimModel
@@ -18,7 +18,7 @@ def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict
         if base == "time":
             units[col] = "s"
         elif name.startswith("grf_"):
-            units[col] = {"m": "N m", "t": "N m", "p": "m"}.get(kind[:1], "N")
+            units[col] = _grf_unit(kind)
         elif base.endswith("_force"):
             units[col] = "N"
         elif base.endswith("_moment"):
@@ -31,3 +31,52 @@ def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict
         else:
             units[col] = other
     return units
+
+
+def _grf_unit(component: str) -> str:
+    """``f*`` force (N), ``p*`` point of application (m), ``m*``/``t*`` moment or torque (N m)."""
+    return {"m": "N m", "t": "N m", "p": "m"}.get(component[:1], "N")
+
+
+def grf_units(table_columns: list[str]) -> dict[str, str]:
+    """Units of ground-reaction columns ``grf_<side>.<component>`` (``time`` left out)."""
+    return {c: _grf_unit(c.rsplit(".", 1)[-1]) for c in table_columns if c != "time"}
+
+
+def coordinate_units(model, names: list[str] | None = None) -> dict[str, str]:  # noqa: ANN001 - OsimModel
+    """Coordinate -> "m" (translational) or "rad"; ``names`` default: the model's independent ones."""
+    names = list(model.independent) if names is None else names
+    return {n: ("m" if model.coordinates[n].motion_type == "translational" else "rad") for n in names}
+
+
+def generalized_force_units(table_columns: list[str]) -> dict[str, str]:
+    """Units of an inverse-dynamics table: time (s), ``*_force`` (N), any other column (N m)."""
+    return {c: ("s" if c == "time" else "N" if c.endswith("_force") else "N m") for c in table_columns}
+
+
+def force_sharing_frame_units(table_columns: list[str]) -> dict[str, str]:
+    """Units of a force_sharing frames table (cycle, phase, percent, time, joint moments, muscle
+    lengths/velocities/force bounds/moment arms and their derivatives, EMG; angles otherwise)."""
+    return {c: _frame_unit(c) for c in table_columns}
+
+
+def _frame_unit(column: str) -> str:
+    if column in ("cycle", "phase"):
+        return "1"
+    if column == "percent":
+        return "%"
+    if column == "time":
+        return "s"
+    if column.endswith("_moment"):
+        return "N m"
+    for suffix, unit in ((".lmt", "m"), (".vmt", "m/s"), (".f_min", "N"), (".f_max", "N"), ("_dlmt", "N/m")):
+        if column.endswith(suffix):
+            return unit
+    if ".r." in column:
+        return "m"
+    if ".dr." in column:
+        return "m/rad"
+    if column.startswith("emg."):
+        return "1"
+    return "rad"
+

@@ -4,13 +4,13 @@ forces, plus measured forces when the config names a file for the subject)."""
 from _common import rule_logging
 
 from gaitflow.io import write_parquet
-from gaitflow.studies.force_sharing.stages import run_reference
+from gaitflow.studies.force_sharing.stages import run_reference_forces
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
     with rule_logging(snakemake) as log:
         measured = snakemake.input.get("measured") if hasattr(snakemake.input, "measured") else None
-        out = run_reference(snakemake.input.frames, snakemake.params.settings, measured=measured)
+        out = run_reference_forces(snakemake.input.frames, snakemake.params.settings, measured=measured)
         write_parquet(snakemake.output.reference, out.table, units=out.units, metadata=out.metadata)
         log.info("reference forces (%s): %s", out.metadata["sources"], out.metadata["solver"])
 

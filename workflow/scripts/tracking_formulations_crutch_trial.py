@@ -18,9 +18,7 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
         frames = {k: read_parquet(getattr(inp, k))[0] for k in ("events", "ik", "id", "residuals")}
         result = make_crutch_trial(load_model(inp.model), trial, trial_meta, frames["events"], frames["ik"], frames["id"],
                                    frames["residuals"], params.settings, params.solver, Path(out.markers).parent)
-        meta = dict(result.metadata, stage_version=params.stage_version,
-                    config={"studies": {"tracking_formulations": params.settings}, "solver": params.solver})
-        write_parquet(out.coordinates, result.coordinates, units=result.units, metadata=meta)
+        write_parquet(out.coordinates, result.table, units=result.units, metadata=result.metadata)
         log.info("crutch trial: %s", result.metadata["solver"])
 
 

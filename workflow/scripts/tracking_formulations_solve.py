@@ -29,14 +29,12 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
                                             frames["residuals"], settings, source=str(inp.trial))
         runs = F.run_formulation(model, reference, snakemake.wildcards.formulation, settings, params.solver,
                                  trial=snakemake.wildcards.trial)
-        by_name = {run.name: run for run in runs}
         for path in snakemake.output:
-            run = by_name[Path(path).stem]
-            meta = dict(run.metadata, stage_version=params.stage_version,
-                        config={"studies": {"tracking_formulations": settings}, "solver": params.solver})
-            write_parquet(path, run.table, units=run.units, metadata=meta)
+            name = Path(path).stem
+            run = runs[name]
+            write_parquet(path, run.table, units=run.units, metadata=run.metadata)
             rep = run.metadata["solver"]
-            log.info("%s: %s, %d iterations, %.2f s, |R|/eps max %.3f", run.name, rep["status"], rep["iterations"],
+            log.info("%s: %s, %d iterations, %.2f s, |R|/eps max %.3f", name, rep["status"], rep["iterations"],
                      rep["wall_time_s"], run.metadata["pelvis_residual_ratio_max"])
 
 

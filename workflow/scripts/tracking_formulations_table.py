@@ -5,9 +5,9 @@ from pathlib import Path
 
 from _common import rule_logging
 
-from gaitflow.io import read_parquet
-from gaitflow.io.storage import atomic_path
-from gaitflow.report import tracking_formulations as report
+from gaitflow.io import atomic_path, read_parquet
+from gaitflow.io.tables import write_markdown_table
+from gaitflow.studies.tracking_formulations import report
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
@@ -16,14 +16,14 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
         runs = {Path(p).stem: read_parquet(p) for p in snakemake.input.runs}
         rows = report.run_rows(runs)
         table = report.formulation_table(rows, runs, float(snakemake.params.settings["same_solution_tol"]))
-        for path, text in ((out.csv, table.to_csv(index=False)), (out.md, report.to_markdown(table)),
-                           (out.runs, rows.to_csv(index=False))):
+        for path, text in ((out.csv, table.to_csv(index=False)), (out.runs, rows.to_csv(index=False))):
             with atomic_path(path) as tmp:
                 Path(tmp).write_text(text)
+        markdown = write_markdown_table(out.md, report.markdown_cells(table))
         for kind in ("coordinates", "reactions", "torques"):
             report.plot_versus_experiment(rows, runs, kind, getattr(out, kind))
         report.plot_convergence(rows, out.convergence)
-        log.info("table:\n%s", report.to_markdown(table))
+        log.info("table:\n%s", markdown)
 
 
 main(snakemake)  # noqa: F821 - injected by Snakemake

@@ -1,46 +1,33 @@
 """Stage functions behind the rules inverse_kinematics and inverse_dynamics.
 
-Each takes file paths and settings (what the rule's params carry), computes, and returns the
-table, its units and metadata; writing is the caller's (atomic) job.
+Each takes file paths and settings (what the rule's params carry), computes, and returns
+:class:`gaitflow.stages.StageOutput` (table, units, metadata stamped by
+:func:`gaitflow.stages.stage_metadata`); writing is the caller's (atomic) job.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-import pandas as pd
 
 from gaitflow.errors import DataError
 from gaitflow.io import read_parquet
 from gaitflow.kinematics.id import inverse_dynamics
 from gaitflow.kinematics.ik import IKTasks, inverse_kinematics, read_ik_tasks
-from gaitflow.model.osim import OsimModel, load_model
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.model.osim import load_model
+from gaitflow.stages import StageOutput, stage_metadata
+from gaitflow.units import coordinate_units, generalized_force_units
 
-__all__ = ["StageTable", "run_inverse_dynamics", "run_inverse_kinematics"]
-
-
-@dataclass
-class StageTable:
-    """A stage's output table with its column units and Parquet metadata."""
-
-    table: pd.DataFrame
-    units: dict[str, str]
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-
-def _coordinate_units(model: OsimModel) -> dict[str, str]:
-    return {n: ("m" if model.coordinates[n].motion_type == "translational" else "rad") for n in model.independent}
+__all__ = ["run_inverse_dynamics", "run_inverse_kinematics"]
 
 
 def run_inverse_kinematics(
     trial_path: str | Path, model_path: str | Path, settings: Mapping[str, Any], tasks_file: str | Path | None = None
-) -> StageTable:
+) -> StageOutput:
     """IK of a preprocessed trial: from its markers, or, for a trial without markers, the
     coordinates of an earlier IK carried in trial.parquet (recorded as such in the metadata)."""
     trial, trial_meta = read_parquet(trial_path)
@@ -48,10 +35,9 @@ def run_inverse_kinematics(
     marker_names = sorted({c[: -len(".x")] for c in trial.columns if c.endswith(".x") and not c.startswith("grf_")})
     on_model = [m for m in marker_names if m in model.markers]
     start = time.perf_counter()
-    units = {"time": "s", **_coordinate_units(model)}
-    meta: dict[str, Any] = {"stage": "inverse_kinematics", "stage_version": STAGE_VERSIONS["inverse_kinematics"],
-                            "subject": trial_meta.get("subject"), "study": trial_meta.get("study"),
-                            "model": str(model_path), "config": {"kinematics": {"ik": dict(settings)}}}
+    units = {"time": "s", **coordinate_units(model)}
+    meta = stage_metadata("inverse_kinematics", {"kinematics": {"ik": dict(settings)}},
+                          subject=trial_meta.get("subject"), study=trial_meta.get("study"), model=str(model_path))
     if on_model:
         tasks = read_ik_tasks(tasks_file, model) if tasks_file else IKTasks()
         markers = {m: trial[[f"{m}.x", f"{m}.y", f"{m}.z"]].to_numpy() for m in on_model}
@@ -84,12 +70,12 @@ def run_inverse_kinematics(
             )
         table = trial[["time", *model.independent]].copy()
         meta.update({"source": "coordinates_file (IK supplied with the trial)"})
-    return StageTable(table, units, meta)
+    return StageOutput(table, units, meta)
 
 
 def run_inverse_dynamics(
     ik_path: str | Path, trial_path: str | Path, model_path: str | Path, settings: Mapping[str, Any]
-) -> tuple[StageTable, StageTable]:
+) -> tuple[StageOutput, StageOutput]:
     """ID from ik.parquet and the trial's ground reactions -> (id table, pelvis residuals)."""
     coords, ik_meta = read_parquet(ik_path)
     trial, trial_meta = read_parquet(trial_path)
@@ -99,16 +85,15 @@ def run_inverse_dynamics(
     start = time.perf_counter()
     result = inverse_dynamics(model, coords, loads if loads.shape[1] > 1 else None, bodies,
                               lowpass_hz=settings["lowpass_hz"], order=int(settings["order"]))
-    units = {"time": "s"}
-    units.update({c: ("N" if c.endswith("_force") else "N m") for c in result.forces.columns if c != "time"})
-    meta = {"stage": "inverse_dynamics", "stage_version": STAGE_VERSIONS["inverse_dynamics"],
-            "subject": trial_meta.get("subject"), "study": trial_meta.get("study"), "model": str(model_path),
-            "config": {"kinematics": {"id": dict(settings)}}, "wall_time_s": time.perf_counter() - start,
-            "external_loads": bodies,
-            "coupled_coordinates": {c.name: c.coupled_to for c in model.coordinates.values() if c.role == "dependent"}}
+    units = generalized_force_units(list(result.forces.columns))
+    meta = stage_metadata(
+        "inverse_dynamics", {"kinematics": {"id": dict(settings)}}, subject=trial_meta.get("subject"),
+        study=trial_meta.get("study"), model=str(model_path), wall_time_s=time.perf_counter() - start,
+        external_loads=bodies,
+        coupled_coordinates={c.name: c.coupled_to for c in model.coordinates.values() if c.role == "dependent"})
     residual_meta = dict(meta)
     res = result.residuals
     residual_meta["residual_rms"] = {c: float(np.sqrt(np.mean(res[c] ** 2))) for c in res.columns if c != "time"}
     residual_meta["residual_max"] = {c: float(np.abs(res[c]).max()) for c in res.columns if c != "time"}
-    return (StageTable(result.forces, units, meta),
-            StageTable(res, {c: units[c] for c in res.columns}, residual_meta))
+    return (StageOutput(result.forces, units, meta),
+            StageOutput(res, {c: units[c] for c in res.columns}, residual_meta))

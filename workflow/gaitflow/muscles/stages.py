@@ -16,7 +16,7 @@ from gaitflow.model.osim import load_model
 from gaitflow.muscles.geometry import fit_surrogates, muscle_geometry
 from gaitflow.muscles.store import load_muscles
 from gaitflow.muscles.surrogates import MultivariatePolynomial
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.stages import stage_metadata
 
 __all__ = ["MuscleGeometryResult", "run_muscle_geometry", "write_muscle_geometry"]
 
@@ -40,10 +40,9 @@ def run_muscle_geometry(model_path: str | Path, muscles_path: str | Path, ik_pat
     polys, fit = fit_surrogates(model, paths, wraps, coords, order=int(settings["polynomial_order"]),
                                 samples=int(settings["samples"]), margin=float(settings["margin"]),
                                 seed=int(settings["seed"]))
-    meta = {"stage": "muscle_geometry", "stage_version": STAGE_VERSIONS["muscle_geometry"],
-            "subject": ik_meta.get("subject"), "study": ik_meta.get("study"),
-            "config": {"muscles": dict(settings)}, "wall_time_s": time.perf_counter() - start,
-            "spans": geo.spans, "moment_arm": "r = -dl/dq (central differences through the coordinate map)"}
+    meta = stage_metadata("muscle_geometry", {"muscles": dict(settings)}, subject=ik_meta.get("subject"),
+                          study=ik_meta.get("study"), wall_time_s=time.perf_counter() - start, spans=geo.spans,
+                          moment_arm="r = -dl/dq (central differences through the coordinate map)")
     return MuscleGeometryResult(geo.wide(), polys, fit, meta)
 
 

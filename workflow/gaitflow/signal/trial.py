@@ -33,7 +33,7 @@ from gaitflow.io import (
     write_parquet,
 )
 from gaitflow.model.coordinates import read_coordinate_motion_types
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.stages import stage_metadata
 from gaitflow.signal import (
     detect_gait_events,
     events_frame,
@@ -44,11 +44,9 @@ from gaitflow.signal import (
     resample_frame,
     uniform_time,
 )
+from gaitflow.units import grf_units
 
-__all__ = ["STAGE_VERSION", "PreprocessedTrial", "preprocess_trial", "write_preprocessed"]
-
-#: Version of this stage (see gaitflow.stages): a change reruns every preprocess job.
-STAGE_VERSION = STAGE_VERSIONS["preprocess"]
+__all__ = ["PreprocessedTrial", "preprocess_trial", "write_preprocessed"]
 
 #: Lab (C3D, z up, y left) to OpenSim ground (y up, z right): x_os = x, y_os = z, z_os = -y.
 _C3D_ROTATIONS = {
@@ -171,16 +169,6 @@ def _rezero_unloaded(filtered: pd.DataFrame, raw: pd.DataFrame, sides: list[str]
     return out
 
 
-def _grf_units(frame: pd.DataFrame) -> dict[str, str]:
-    units = {}
-    for col in frame.columns:
-        if col == "time":
-            continue
-        comp = col.rsplit(".", 1)[-1]
-        units[col] = "N" if comp in _GRF_FORCE else "m" if comp in _GRF_COP else "N m"
-    return units
-
-
 def _sides(frame: pd.DataFrame) -> list[str]:
     return sorted({c.split(".", 1)[0][len("grf_"):] for c in frame.columns if c.startswith("grf_")})
 
@@ -261,7 +249,7 @@ def _process_grf(frame: pd.DataFrame, settings: Mapping[str, Any], source: Path)
     raw = _condition_grf(frame, sides, gset["contact_threshold_n"])
     filtered = _filtered(raw, gset["lowpass_hz"], gset["order"])
     filtered = _rezero_unloaded(filtered, raw, sides, gset["contact_threshold_n"])
-    return _Signal(filtered, _grf_units(filtered), source)
+    return _Signal(filtered, grf_units(list(filtered.columns)), source)
 
 
 def _read_emg(path: Path, settings: Mapping[str, Any]) -> _Signal:
@@ -403,19 +391,17 @@ def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any], ba
         p = path_of(key)
         if p is not None:
             sources[key] = {"path": str(subject[key]), "sha256": _sha256(p)}
-    metadata = {
-        "stage": "preprocess",
-        "stage_version": STAGE_VERSION,
-        "subject": subject.get("subject"),
-        "study": subject.get("study"),
-        "synthetic": bool(subject.get("synthetic", False)),
-        "sources": sources,
-        "config": {"preprocess": dict(settings)},
-        "applied_to_body": bodies,
-        "rate_hz": float(settings["rate_hz"]),
-        "n_events": int(len(events)),
-        "n_cycles": int(cycles["cycle"].nunique()) if len(cycles) else 0,
-    }
+    metadata = stage_metadata(
+        "preprocess", {"preprocess": dict(settings)},
+        subject=subject.get("subject"),
+        study=subject.get("study"),
+        synthetic=bool(subject.get("synthetic", False)),
+        sources=sources,
+        applied_to_body=bodies,
+        rate_hz=float(settings["rate_hz"]),
+        n_events=int(len(events)),
+        n_cycles=int(cycles["cycle"].nunique()) if len(cycles) else 0,
+    )
     return PreprocessedTrial(trial=trial, units=units, events=events, cycles=cycles, metadata=metadata)
 
 

@@ -1,4 +1,5 @@
-"""Stage functions behind the engine's reference-problem rules (track_2d, predict_2d, track_3d)."""
+"""Stage functions behind the engine's reference-problem rules (track_2d, predict_2d, track_3d):
+each returns a :class:`gaitflow.stages.StageOutput` stamped by :func:`gaitflow.stages.stage_metadata`."""
 
 from __future__ import annotations
 
@@ -10,11 +11,10 @@ from typing import Any
 import numpy as np
 
 from gaitflow.io import ground_reactions, read_external_loads, read_storage
-from gaitflow.kinematics.stages import StageTable
 from gaitflow.model.osim import read_osim
 from gaitflow.ocp.contact import read_smooth_contacts
 from gaitflow.ocp.problems import build_track_2d, reference_on_mesh
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.units import solution_units
 
 __all__ = ["run_predict_2d", "run_track_2d", "run_track_3d"]
@@ -34,7 +34,7 @@ def _solve_tracking(problem, reference: Mapping[str, np.ndarray], settings: Mapp
 
 
 def run_track_2d(model_path: str | Path, coordinates_path: str | Path, grf_path: str | Path,
-                 loads_path: str | Path, settings: Mapping[str, Any]) -> StageTable:
+                 loads_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
     """Torque-driven tracking of the 2D reference; the solver report goes into the metadata
     (a failed solve is recorded with its status, not raised)."""
     model = read_osim(model_path)
@@ -48,14 +48,13 @@ def run_track_2d(model_path: str | Path, coordinates_path: str | Path, grf_path:
     build_s = time.perf_counter() - start
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
     table, report = _solve_tracking(problem, reference, settings, build_s, pelvis_residual_max=lambda sol: 0.0)
-    meta = {"stage": "collocation", "problem": "track_2d", "stage_version": STAGE_VERSIONS["collocation"],
-            "config": {"track_2d": dict(settings)}, "solver": report,
-            "note": "pelvis residuals are constrained to zero (pelvis unactuated)"}
-    return StageTable(table, solution_units(list(table.columns), model), meta)
+    meta = stage_metadata("collocation", {"track_2d": dict(settings)}, problem="track_2d", solver=report,
+                          note="pelvis residuals are constrained to zero (pelvis unactuated)")
+    return StageOutput(table, solution_units(list(table.columns), model), meta)
 
 
 def run_predict_2d(model_path: str | Path, coordinates_path: str | Path, grf_path: str | Path,
-                   loads_path: str | Path, settings: Mapping[str, Any]) -> StageTable:
+                   loads_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
     """Predictive muscle-driven half gait cycle (cubed excitations, fixed average speed and time),
     warm-started from the torque- then muscle-driven tracking of the 2D reference. The metadata
     carries the reports of the tracking and prediction solves, the timings and the gait-quality
@@ -69,16 +68,16 @@ def run_predict_2d(model_path: str | Path, coordinates_path: str | Path, grf_pat
     table = problem.solution_table(solution)
     report = solution.report.as_dict()
     report["pelvis_residual_max"] = 0.0
-    meta = {"stage": "collocation", "problem": "predict_2d", "stage_version": STAGE_VERSIONS["collocation"],
-            "config": {"predict_2d": dict(settings)}, "solver": report,
-            "muscle_track_solver": chain.track_solution.report.as_dict(), "timings_s": chain.timings,
-            "average_speed_m_s": chain.speed, "gait_quality": gait_quality(problem.gait, table),
-            "note": "pelvis unactuated (residuals constrained to zero); activations are states, excitations controls"}
-    return StageTable(table, solution_units(list(table.columns), chain.model), meta)
+    meta = stage_metadata(
+        "collocation", {"predict_2d": dict(settings)}, problem="predict_2d", solver=report,
+        muscle_track_solver=chain.track_solution.report.as_dict(), timings_s=chain.timings,
+        average_speed_m_s=chain.speed, gait_quality=gait_quality(problem.gait, table),
+        note="pelvis unactuated (residuals constrained to zero); activations are states, excitations controls")
+    return StageOutput(table, solution_units(list(table.columns), chain.model), meta)
 
 
 def run_track_3d(model_path: str | Path, contact_files: list[str | Path], coordinates_path: str | Path,
-                 grf_path: str | Path, loads_path: str | Path, settings: Mapping[str, Any]) -> StageTable:
+                 grf_path: str | Path, loads_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
     """Torque-driven tracking of a full-body trial with bounded pelvis residuals over the window
     [start_s, start_s + duration_s] of the coordinates; unlisted model coordinates (pins such as
     the MTP joints) are tracked at zero."""
@@ -106,7 +105,6 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], coordi
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
     table, report = _solve_tracking(problem, reference, settings, build_s,
                                     pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
-    meta = {"stage": "collocation", "problem": "track_3d", "stage_version": STAGE_VERSIONS["collocation"],
-            "config": {"track_3d": dict(settings)}, "solver": report,
-            "note": "pelvis residual forces/moments are bounded controls (N, N m)"}
-    return StageTable(table, solution_units(list(table.columns), model), meta)
+    meta = stage_metadata("collocation", {"track_3d": dict(settings)}, problem="track_3d", solver=report,
+                          note="pelvis residual forces/moments are bounded controls (N, N m)")
+    return StageOutput(table, solution_units(list(table.columns), model), meta)

@@ -24,9 +24,10 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.io import atomic_path
+from gaitflow.io.tables import write_markdown_table
 from gaitflow.studies.force_sharing.stiffness import joint_stiffness
 
-__all__ = ["objective_table", "weights_table", "stiffness_table", "emg_table", "write_report", "markdown"]
+__all__ = ["objective_table", "weights_table", "stiffness_table", "emg_table", "write_report"]
 
 ORDER = ["J_ikkt", "J_bilevel", "J_max_bilevel", "J_true", *[f"phi_{k}" for k in range(1, 16)]]
 
@@ -127,18 +128,13 @@ def emg_table(frames: pd.DataFrame, meta: Mapping[str, Any], predictions: Mappin
     return pd.DataFrame(rows)
 
 
-def markdown(table: pd.DataFrame, digits: int = 3) -> str:
-    """A pipe table (no extra dependency)."""
-    cols = list(table.columns)
-
-    def fmt(v: Any) -> str:
-        if isinstance(v, (float, np.floating)):
-            return "nan" if not np.isfinite(v) else f"{v:.{digits}g}" if abs(v) >= 1e4 else f"{v:.{digits}f}"
-        return str(v)
-
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
+def _cell(value: Any, digits: int = 3) -> str:
+    """A Markdown cell: floats with ``digits`` decimals (``digits`` significant from 1e4 on), ``nan``."""
+    if isinstance(value, (float, np.floating)):
+        if not np.isfinite(value):
+            return "nan"
+        return f"{value:.{digits}g}" if abs(value) >= 1e4 else f"{value:.{digits}f}"
+    return str(value)
 
 
 def _objectives_md(table: pd.DataFrame) -> pd.DataFrame:
@@ -157,11 +153,6 @@ def _weights_md(table: pd.DataFrame) -> pd.DataFrame:
     out["RMSE [N]"] = [f"{v:.2f}" for v in table["rmse_n"]]
     out["KKT residual"] = [f"{v:.3g}" for v in table["kkt_residual"]]
     return out
-
-
-def _write_text(path: Path, text: str) -> None:
-    with atomic_path(path) as tmp:
-        Path(tmp).write_text(text)
 
 
 def _save(fig: Any, path: Path) -> None:
@@ -192,7 +183,7 @@ def write_report(out_dir: str | Path, frames: pd.DataFrame, meta: Mapping[str, A
                             ("table_stiffness", t_k, t_k), ("emg_correlation", t_emg, t_emg)):
         with atomic_path(out / f"{name}.csv") as tmp:
             table.to_csv(tmp, index=False, float_format="%.6g")
-        _write_text(out / f"{name}.md", header + markdown(md))
+        write_markdown_table(out / f"{name}.md", md, _cell, header=header)
     pred = predictions[main_reference]
     # forces: mean +- SD over cycles of the reference, one cycle's predictions
     n = len(muscles)

@@ -1,11 +1,14 @@
 """Stage functions of the force_sharing study (the rules' scripts call these).
 
 - :func:`run_frames`: per-subject frames (A_t, tau_t, force bounds, ...) -> frames.parquet
-- :func:`run_reference`: SYNTHETIC consistent / inconsistent reference forces (and measured
+- :func:`run_reference_forces`: SYNTHETIC consistent / inconsistent reference forces (and measured
   forces when a file is given) -> reference.parquet
 - :func:`run_identify`: bilevel, max-bilevel and inverse KKT for one reference and one phase,
   and the forces predicted by every objective -> weights / predictions Parquet tables
-- :func:`run_counterexample_table` (in :mod:`gaitflow.studies.force_sharing.counterexample`).
+- :func:`run_counterexample` (in :mod:`gaitflow.studies.force_sharing.counterexample`).
+
+Each returns :class:`gaitflow.stages.StageOutput` (metadata from :func:`gaitflow.stages.stage_metadata`:
+stage ``force_sharing``, ``output`` frames / reference / identify); the scripts only write.
 
 The 15 objectives are normalised with scales from *all* frames of the subject (both phases), so
 one set of weights means the same in stance, swing, the synthetic generator and the IOC.
@@ -15,7 +18,6 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -30,24 +32,19 @@ from gaitflow.studies.force_sharing.objectives import OBJECTIVE_NAMES, FrameData
 from gaitflow.studies.force_sharing.direct import DirectSolver, feasible_frames
 from gaitflow.studies.force_sharing.frames import frame_data, frames_table
 from gaitflow.studies.force_sharing.synthetic import SYNTHETIC_LABEL, perturb, weight_vector
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.stages import StageOutput, stage_metadata
+from gaitflow.units import force_sharing_frame_units
 
-__all__ = ["StageOutput", "run_frames", "run_reference", "run_identify", "PHASES", "WEIGHT_COLUMNS"]
+__all__ = ["run_frames", "run_reference_forces", "run_identify", "PHASES", "WEIGHT_COLUMNS"]
 
 PHASES = ("stance", "swing")
 WEIGHT_COLUMNS = [f"w_{k}" for k in range(1, 16)]
 
 
-@dataclass
-class StageOutput:
-    table: pd.DataFrame
-    units: dict[str, str]
-    metadata: dict[str, Any] = field(default_factory=dict)
-
-
-def _meta(stage: str, settings: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
-    return {"stage": stage, "stage_version": STAGE_VERSIONS["force_sharing"], "study": "force_sharing",
-            "config": {"studies": {"force_sharing": dict(settings)}}, **extra}
+def _meta(output: str, settings: Mapping[str, Any], **extra: Any) -> dict[str, Any]:
+    """The metadata of one force_sharing output (``frames``, ``reference``, ``identify``)."""
+    return stage_metadata("force_sharing", {"studies": {"force_sharing": dict(settings)}}, output=output,
+                          study="force_sharing", **extra)
 
 
 def run_frames(geometry: str | Path, id_table: str | Path, ik: str | Path, events: str | Path, muscles: str | Path,
@@ -60,30 +57,9 @@ def run_frames(geometry: str | Path, id_table: str | Path, ik: str | Path, event
     start = time.perf_counter()
     table, meta = frames_table(geometry, id_table, ik, events, muscles, surrogates, settings, list(lists[subject]),
                                cycles_path=cycles)
-    units = {c: _unit(c) for c in table.columns}
-    return StageOutput(table, units, _meta("force_sharing_frames", settings, subject=subject,
+    units = force_sharing_frame_units(list(table.columns))
+    return StageOutput(table, units, _meta("frames", settings, subject=subject,
                                            wall_time_s=time.perf_counter() - start, **meta))
-
-
-def _unit(column: str) -> str:
-    if column in ("cycle", "phase"):
-        return "1"
-    if column == "percent":
-        return "%"
-    if column == "time":
-        return "s"
-    if column.endswith("_moment"):
-        return "N m"
-    for suffix, unit in ((".lmt", "m"), (".vmt", "m/s"), (".f_min", "N"), (".f_max", "N"), ("_dlmt", "N/m")):
-        if column.endswith(suffix):
-            return unit
-    if ".r." in column:
-        return "m"
-    if ".dr." in column:
-        return "m/rad"
-    if column.startswith("emg."):
-        return "1"
-    return "rad"
 
 
 def _load(frames_path: str | Path) -> tuple[pd.DataFrame, dict[str, Any], FrameData, np.ndarray]:
@@ -104,7 +80,7 @@ def _phase_solver(table: pd.DataFrame, meta: Mapping[str, Any], scales: np.ndarr
     return rows, data, solver, feasible
 
 
-def run_reference(frames_path: str | Path, settings: Mapping[str, Any], measured: str | Path | None = None) -> StageOutput:
+def run_reference_forces(frames_path: str | Path, settings: Mapping[str, Any], measured: str | Path | None = None) -> StageOutput:
     """Reference forces per frame: ``<muscle>.consistent`` and ``<muscle>.inconsistent``
     (SYNTHETIC) and, with a file of measured/EMG-driven forces, ``<muscle>.measured``."""
     table, meta, data, scales = _load(frames_path)
@@ -139,7 +115,7 @@ def run_reference(frames_path: str | Path, settings: Mapping[str, Any], measured
         sources["measured"] = str(measured)
     out = pd.concat([out, pd.DataFrame(cols)], axis=1)
     units = {"cycle": "1", "percent": "%", "phase": "1", "time": "s", **{c: "N" for c in cols}}
-    md = _meta("force_sharing_reference", settings, subject=meta.get("subject"), muscles=muscles,
+    md = _meta("reference", settings, subject=meta.get("subject"), muscles=muscles,
                label=f"{SYNTHETIC_LABEL}: consistent = direct-problem optimum with the config weights; "
                      "inconsistent = consistent x seeded per-cycle/per-muscle and per-frame log-normal factors",
                sources=sources, solver=reports, objective_scales=scales.tolist())
@@ -247,7 +223,7 @@ def run_identify(frames_path: str | Path, reference_path: str | Path, reference:
                    "loss_n2": float(np.sum((pred - ref) ** 2)), "rmse_n": float(np.sqrt(np.mean((pred - ref) ** 2))),
                    "kkt_residual": kkt_residual(solver, ref, w), "status": solves[method_of[m]]["status"]})
     weights_table = pd.DataFrame(wt)
-    md = _meta("force_sharing_identify", settings, subject=meta.get("subject"), reference=reference, phase=phase,
+    md = _meta("identify", settings, subject=meta.get("subject"), reference=reference, phase=phase,
                reference_source=ref_meta.get("sources", {}).get(reference), muscles=muscles,
                frames=int(len(rows)), infeasible_frames=int((~feasible).sum()), objective_scales=scales.tolist(),
                solves=solves, bilevel_starts=bil.starts, max_bilevel_starts=mx.starts,

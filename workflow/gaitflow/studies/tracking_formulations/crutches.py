@@ -28,7 +28,9 @@ import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
 from gaitflow.model.osim import Body, Joint, Marker, OsimModel
+from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.studies.tracking_formulations import formulations as F
+from gaitflow.units import coordinate_units
 
 __all__ = [
     "RigidAttachment", "attach_rigid_bodies", "crutch_bodies", "crutch_load_profile", "crutch_tips",
@@ -349,22 +351,15 @@ def body_positions(model: OsimModel, q: np.ndarray, names: Sequence[str]) -> np.
     return out
 
 
-@dataclass
-class CrutchTrial:
-    paths: dict[str, Path]
-    coordinates: pd.DataFrame
-    metadata: dict[str, Any]
-    units: dict[str, str]
-
-
 def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[str, Any], events: pd.DataFrame,
                       ik: pd.DataFrame, inverse_dynamics: pd.DataFrame, residuals: pd.DataFrame,
-                      settings: Mapping[str, Any], solver: Mapping[str, Any], directory: str | Path) -> CrutchTrial:
+                      settings: Mapping[str, Any], solver: Mapping[str, Any], directory: str | Path) -> StageOutput:
     """A synthetic crutch-assisted trial: the shipped trial re-simulated (formulation
     ``crutch_trial.formulation``, full tolerance, data guess) on the model with orthoses and
     crutches, the crutch forces tracking a prescribed load (a fraction of body weight during the
     opposite leg's swing); the dynamically consistent result is written as a lab export
-    (markers.trc, grf.mot, external_loads.xml) beside its coordinates. Raises SolverError when the
+    (markers.trc, grf.mot, external_loads.xml, listed in the metadata's ``files``) beside its
+    coordinates, the returned table (stage ``tracking_formulations``, output ``crutch_trial``). Raises SolverError when the
     simulation does not converge (a synthetic trial from a failed solve would be silently wrong)."""
     from scipy.interpolate import CubicSpline
 
@@ -425,15 +420,14 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
             points[load.name] = tips
     paths = write_lab_trial(directory, markers, reactions, points, rate)
     rmse = F.evaluate(problem, frame, reference)
-    meta = {"stage": "tracking_formulations_crutch_trial", "synthetic": True, "source_window_s": list(window),
-            "solver": sol.report.as_dict(), "build_s": problem.build_s, "formulation": ct["formulation"],
-            "body_weight_fraction": float(ct["body_weight_fraction"]), "rmse_to_source": rmse,
-            "model_mass_kg": model.total_mass, "files": {k: str(v) for k, v in paths.items()},
-            "pelvis_residual_ratio_max": F.pelvis_residual_ratio(model, frame, problem.pelvis, eps),
-            "crutch_poses": {side: {"rotation": r.tolist(), "translation": t.tolist()} for side, (r, t) in poses.items()}}
-    units = {"time": "s", **{c: ("m" if model.coordinates[c].motion_type == "translational" else "rad")
-                             for c in problem.coordinates}}
-    return CrutchTrial(paths, coords, meta, units)
+    meta = stage_metadata(
+        "tracking_formulations", F.study_config(settings, solver), output="crutch_trial", synthetic=True,
+        source_window_s=list(window), solver=sol.report.as_dict(), build_s=problem.build_s,
+        formulation=ct["formulation"], body_weight_fraction=float(ct["body_weight_fraction"]), rmse_to_source=rmse,
+        model_mass_kg=model.total_mass, files={k: str(v) for k, v in paths.items()},
+        pelvis_residual_ratio_max=F.pelvis_residual_ratio(model, frame, problem.pelvis, eps),
+        crutch_poses={side: {"rotation": r.tolist(), "translation": t.tolist()} for side, (r, t) in poses.items()})
+    return StageOutput(coords, {"time": "s", **coordinate_units(model, problem.coordinates)}, meta)
 
 
 def crutch_reference(base: OsimModel, markers_path: str | Path, grf_path: str | Path, loads_path: str | Path,

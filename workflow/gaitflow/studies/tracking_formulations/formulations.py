@@ -39,9 +39,10 @@ import pandas as pd
 from gaitflow.errors import DataError, ModelError
 from gaitflow.model.osim import OsimModel
 from gaitflow.ocp import guess as guesses
-from gaitflow.units import solution_units
 from gaitflow.ocp.transcription import OCP, Solution
+from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.symbolic.dynamics import SymbolicModel, world_force_to_local
+from gaitflow.units import solution_units
 
 __all__ = [
     "FORMULATIONS", "GUESSES", "TOLERANCES", "Formulation", "FormulationProblem", "Load", "Scaling",
@@ -558,18 +559,16 @@ def pelvis_residual_ratio(model: OsimModel, frame: pd.DataFrame, pelvis: Sequenc
     return float(np.max(np.abs(frame[cols].to_numpy()) / np.asarray(eps)[None, :]))
 
 
-@dataclass
-class RunOutput:
-    name: str  # <formulation>_<tolerance>_<guess>
-    table: pd.DataFrame
-    units: dict[str, str]
-    metadata: dict[str, Any]
+def study_config(settings: Mapping[str, Any], solver: Mapping[str, Any]) -> dict[str, Any]:
+    """The config slice stamped into every output of the study (its section and the solver)."""
+    return {"studies": {"tracking_formulations": dict(settings)}, "solver": dict(solver)}
 
 
 def run_formulation(model: OsimModel, reference: TrialReference, formulation: str, settings: Mapping[str, Any],
-                    solver: Mapping[str, Any], *, trial: str = "") -> list[RunOutput]:
-    """Build one formulation once and solve it for both tolerances and the five guesses; every run's
-    trajectories (with the experiment on the same mesh as ``exp.*``), report and RMSEs."""
+                    solver: Mapping[str, Any], *, trial: str = "") -> dict[str, StageOutput]:
+    """Build one formulation once and solve it for both tolerances and the five guesses: run name
+    (``<formulation>_<tolerance>_<guess>``) -> its trajectories (with the experiment on the same
+    mesh as ``exp.*``), units and metadata (report, RMSEs; :func:`gaitflow.stages.stage_metadata`)."""
     eb = settings["error_bounds"]
     problem = build_formulation(
         model, formulation, reference, n_intervals=int(settings["n_intervals"]), scheme=settings["scheme"],
@@ -587,7 +586,8 @@ def run_formulation(model: OsimModel, reference: TrialReference, formulation: st
                   "moment": float(a["moment_nm"])}
     start_guesses = initial_guesses(problem, reference, seed=int(gs["seed"]), every=int(gs["every"]),
                                     amplitudes=amplitudes, random_nodes=tuple(int(n) for n in gs["random_nodes"]))
-    outputs = []
+    outputs: dict[str, StageOutput] = {}
+    config = study_config(settings, solver)
     for tname in TOLERANCES:
         params = problem.parameters(reference, tol[tname])
         for gname in GUESSES:
@@ -601,17 +601,17 @@ def run_formulation(model: OsimModel, reference: TrialReference, formulation: st
             for lab, row in zip(reference.reaction_labels, data["gr"], strict=True):
                 frame[f"exp.{lab}"] = row
             report = sol.report.as_dict()
-            meta = {
-                "stage": "tracking_formulations", "trial": trial, "formulation": formulation, "tolerance": tname,
-                "guess": gname, "solver": report, "build_s": problem.build_s, "rmse": evaluate(problem, frame, reference),
-                "eps": dict(zip(problem.pelvis, map(float, tol[tname]), strict=True)),
-                "pelvis_residual_ratio_max": pelvis_residual_ratio(model, frame, problem.pelvis, tol[tname]),
-                "loads": [{"name": ld.name, "body": ld.body, "kind": ld.kind, "point": list(ld.point)} for ld in reference.loads],
-                "window_s": [float(reference.time[0]), float(reference.time[-1])], "problem": problem.meta,
-                "markers": problem.markers, "coordinates": problem.coordinates, "seed": int(gs["seed"]),
-            }
-            outputs.append(RunOutput(f"{formulation}_{tname}_{gname}", frame,
-                                     solution_units(list(frame.columns), model, other="m"), meta))
+            meta = stage_metadata(
+                "tracking_formulations", config, trial=trial, formulation=formulation, tolerance=tname,
+                guess=gname, solver=report, build_s=problem.build_s, rmse=evaluate(problem, frame, reference),
+                eps=dict(zip(problem.pelvis, map(float, tol[tname]), strict=True)),
+                pelvis_residual_ratio_max=pelvis_residual_ratio(model, frame, problem.pelvis, tol[tname]),
+                loads=[{"name": ld.name, "body": ld.body, "kind": ld.kind, "point": list(ld.point)} for ld in reference.loads],
+                window_s=[float(reference.time[0]), float(reference.time[-1])], problem=problem.meta,
+                markers=problem.markers, coordinates=problem.coordinates, seed=int(gs["seed"]),
+            )
+            outputs[f"{formulation}_{tname}_{gname}"] = StageOutput(
+                frame, solution_units(list(frame.columns), model, other="m"), meta)
     return outputs
 
 

@@ -18,8 +18,8 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["COLUMNS", "RMSE_COLUMNS", "formulation_table", "plot_convergence", "plot_versus_experiment",
-           "run_rows", "to_markdown"]
+__all__ = ["COLUMNS", "RMSE_COLUMNS", "formulation_table", "markdown_cells", "plot_convergence",
+           "plot_versus_experiment", "run_rows"]
 
 RMSE_COLUMNS = ["rmse_marker_cm", "rmse_joint_lin_cm", "rmse_joint_ang_deg", "rmse_torque_nm", "rmse_grf_n",
                 "rmse_grm_nm"]
@@ -86,20 +86,19 @@ def _fmt(value: Any, digits: int = 2) -> str:
     return f"{float(value):.{digits}f}"
 
 
-def to_markdown(table: pd.DataFrame) -> str:
-    """The table as Markdown: mean ± SD cells, '-' where a metric does not apply, 'x' where no run converged."""
+def markdown_cells(table: pd.DataFrame) -> pd.DataFrame:
+    """The table's Markdown cells (write with :func:`gaitflow.io.tables.write_markdown_table`):
+    mean ± SD cells, '-' where a metric does not apply, 'x' where no run converged."""
     head = ["formulation", "tolerance", "converged", "iterations", "time (s)", "same solution", "markers (cm)",
             "joints lin (cm)", "joints ang (deg)", "torques (N m)", "GRF (N)", "GRM (N m)"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for _, r in table.iterrows():
-        def pm(mean: Any, sd: Any, digits: int) -> str:
-            return "x" if isinstance(mean, str) else f"{_fmt(mean, digits)} ± {_fmt(sd, digits)}"
 
-        cells = [r["formulation"], r["tolerance"], f"{r['converged']}/{r['of_guesses']}",
-                 pm(r["iterations_mean"], r["iterations_sd"], 1), pm(r["time_s_mean"], r["time_s_sd"], 2),
-                 str(r["same_solution"]), *[_fmt(r[k]) for k in RMSE_COLUMNS]]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines) + "\n"
+    def pm(mean: Any, sd: Any, digits: int) -> str:
+        return "x" if isinstance(mean, str) else f"{_fmt(mean, digits)} ± {_fmt(sd, digits)}"
+
+    rows = [[str(r["formulation"]), str(r["tolerance"]), f"{r['converged']}/{r['of_guesses']}",
+             pm(r["iterations_mean"], r["iterations_sd"], 1), pm(r["time_s_mean"], r["time_s_sd"], 2),
+             str(r["same_solution"]), *[_fmt(r[k]) for k in RMSE_COLUMNS]] for _, r in table.iterrows()]
+    return pd.DataFrame(rows, columns=head, dtype=object)
 
 
 def _best_runs(rows: pd.DataFrame, tolerance: str, formulations: Sequence[str]) -> dict[str, str]:
