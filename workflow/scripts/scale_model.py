@@ -2,7 +2,7 @@
 
 from _common import rule_logging
 
-from gaitflow.model.stages import build_subject_model, write_subject_model
+from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
 
 
 def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object

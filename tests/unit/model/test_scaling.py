@@ -31,19 +31,21 @@ from gaitflow.io import MarkerTrajectories, read_trc
 from gaitflow.model.functions import LinearFunction, MultiplierFunction, PolynomialFunction
 from gaitflow.model.osim import Axis, read_osim
 from gaitflow.model.scaling import (
-    HANDSFIELD_2014,
     Measurement,
     MeasurementSet,
     anthropometric_scale_factors,
     default_pose,
-    handsfield_max_isometric_force,
-    handsfield_total_volume,
     measurement_factors,
     measurement_scale_factors,
     read_scale_setup,
     scale_factors_from_setup,
     scale_inertia,
     scale_model,
+)
+from gaitflow.muscles.scaling import (
+    HANDSFIELD_2014,
+    handsfield_max_isometric_force,
+    handsfield_total_volume,
     scale_muscles,
     scale_paths,
     scale_wrap_objects,

@@ -1,4 +1,6 @@
-"""Stage function behind the rule scale_model: the subject's model, scaled as its data allow.
+"""Stage function behind the rule scale_model: the subject's model and its muscles, scaled as
+its data allow (here, above both :mod:`gaitflow.model` and the rest of :mod:`gaitflow.muscles`,
+because it needs both).
 
 - static trial + ScaleTool setup (measurement set): marker-based scaling (OpenSim Scale semantics);
 - otherwise height (and leg length) in the sheet: anthropometric scaling;
@@ -21,22 +23,14 @@ import pandas as pd
 
 from gaitflow.io import read_trc, write_parquet
 from gaitflow.model.osim import OsimModel, read_osim
-from gaitflow.model.scaling import (
-    anthropometric_scale_factors,
-    handsfield_max_isometric_force,
-    measurement_scale_factors,
-    read_scale_setup,
-    scale_model,
-    scale_muscles,
-    scale_paths,
-    scale_wrap_objects,
-)
+from gaitflow.model.scaling import anthropometric_scale_factors, measurement_scale_factors, read_scale_setup, scale_model
 from gaitflow.muscles.parameters import UNITS as MUSCLE_PARAMETER_UNITS
 from gaitflow.muscles.parameters import read_muscle_parameters
 from gaitflow.muscles.paths import read_muscle_paths
+from gaitflow.muscles.scaling import handsfield_max_isometric_force, scale_muscles, scale_paths, scale_wrap_objects
 from gaitflow.muscles.store import save_muscles
 from gaitflow.muscles.wrapping import read_wrap_objects
-from gaitflow.stages import STAGE_VERSIONS
+from gaitflow.stages import stage_metadata
 
 __all__ = ["SubjectModel", "build_subject_model", "write_subject_model"]
 
@@ -59,10 +53,9 @@ def build_subject_model(subject: Mapping[str, Any], settings: Mapping[str, Any],
     wraps = read_wrap_objects(osim_path)
     parameters = read_muscle_parameters(osim_path)
     mass = float(subject["body_mass_kg"])
-    meta: dict[str, Any] = {"stage": "model", "stage_version": STAGE_VERSIONS["model"],
-                            "subject": subject.get("subject"), "study": subject.get("study"),
-                            "generic_model": subject["model_file"], "generic_mass_kg": generic.total_mass,
-                            "body_mass_kg": mass, "config": {"model": dict(settings)}}
+    meta = stage_metadata("model", {"model": dict(settings)}, subject=subject.get("subject"),
+                          study=subject.get("study"), generic_model=subject["model_file"],
+                          generic_mass_kg=generic.total_mass, body_mass_kg=mass)
     if subject.get("static_file") and subject.get("scale_setup_file"):
         measurements, setup = read_scale_setup(base / subject["scale_setup_file"])
         static = read_trc(base / subject["static_file"])
