@@ -78,6 +78,7 @@ import numpy as np
 import pandas as pd
 
 from gaitflow.errors import DataError, ModelError, SolverError
+from gaitflow.symbolic.backend import backend_of, is_casadi
 
 __all__ = [
     "ACTIVE_FORCE_LENGTH_COEFFICIENTS",
@@ -145,66 +146,6 @@ _FLOAT_PROPERTIES = ("fiber_damping", "active_force_width_scale", "passive_fiber
 _BOOL_PROPERTIES = ("ignore_passive_fiber_force", "ignore_tendon_compliance")
 
 # --------------------------------------------------------------------------------------------
-# backend
-# --------------------------------------------------------------------------------------------
-
-
-def _is_casadi(x: Any) -> bool:
-    return type(x).__module__.split(".")[0] == "casadi"
-
-
-class _Numpy:
-    exp = staticmethod(np.exp)
-    log = staticmethod(np.log)
-    sqrt = staticmethod(np.sqrt)
-    sinh = staticmethod(np.sinh)
-    tanh = staticmethod(np.tanh)
-    asin = staticmethod(np.arcsin)
-
-    @staticmethod
-    def value(x: Any) -> Any:
-        return np.asarray(x, dtype=float)
-
-    @staticmethod
-    def param(p: Any) -> np.ndarray:
-        return np.asarray(p, dtype=float)
-
-
-class _Casadi:
-    def __init__(self) -> None:
-        import casadi as ca  # first symbolic use only: see the module docstring
-
-        self.ca = ca
-        self.exp, self.log, self.sqrt = ca.exp, ca.log, ca.sqrt
-        self.sinh, self.tanh, self.asin = ca.sinh, ca.tanh, ca.asin
-
-    def value(self, x: Any) -> Any:
-        if _is_casadi(x):
-            return x
-        arr = np.asarray(x, dtype=float)
-        if arr.ndim > 1:
-            raise ValueError(f"CasADi backend: numeric inputs must be scalars or 1-D, got shape {arr.shape}")
-        return self.ca.DM(arr) if arr.ndim else float(arr)
-
-    def param(self, p: np.ndarray) -> Any:
-        return self.ca.DM(np.asarray(p, dtype=float).reshape(-1, 1))
-
-
-_NUMPY = _Numpy()
-_CASADI: _Casadi | None = None
-
-
-def _backend(*xs: Any) -> Any:
-    """numpy, or CasADi when any argument is a CasADi SX/MX/DM."""
-    global _CASADI
-    if any(_is_casadi(x) for x in xs):
-        if _CASADI is None:
-            _CASADI = _Casadi()
-        return _CASADI
-    return _NUMPY
-
-
-# --------------------------------------------------------------------------------------------
 # curves
 # --------------------------------------------------------------------------------------------
 
@@ -214,8 +155,8 @@ def _gaussian_like(x: Any, b1: float, b2: float, b3: float, b4: float, be: Any) 
 
 
 def _curve_inputs(x: Any, *params: Any) -> tuple[Any, Any, list[Any]]:
-    be = _backend(x, *params)
-    out = [p if _is_casadi(p) else (be.param(p) if np.ndim(p) else float(p)) for p in params]
+    be = backend_of(x, *params)
+    out = [p if is_casadi(p) else (be.param(p) if np.ndim(p) else float(p)) for p in params]
     return be, be.value(x), out
 
 
@@ -262,7 +203,7 @@ def tendon_stiffness_parameter(strain_at_one_norm_force: Any = 0.049) -> Any:
 
 
 def _kt(strain: Any, be: Any) -> Any:
-    if _is_casadi(strain):
+    if is_casadi(strain):
         c1, c2, c3 = TENDON_COEFFICIENTS
         return math.log((1.0 + c3) / c1) / (1.0 + strain - c2)
     kt = tendon_stiffness_parameter(strain)
@@ -299,9 +240,9 @@ def activation_dynamics(excitation: Any, activation: Any, tau_act: Any, tau_deac
     ``[(f + 0.5) / (tau_a z) + (0.5 - f) z / tau_d] (e - a)``, f = 0.5 tanh(b (e - a)),
     z = 0.5 + 1.5 a, b = ``smoothing``. For b (e - a) >> 1 this is (e - a) / (tau_a z); for
     b (e - a) << -1, (e - a) z / tau_d. OpenSim's default b is 0.1 (see the module docstring)."""
-    be = _backend(excitation, activation, tau_act, tau_deact, smoothing)
+    be = backend_of(excitation, activation, tau_act, tau_deact, smoothing)
     e, a = be.value(excitation), be.value(activation)
-    ta, td, b = (p if _is_casadi(p) else (be.param(p) if np.ndim(p) else float(p))
+    ta, td, b = (p if is_casadi(p) else (be.param(p) if np.ndim(p) else float(p))
                  for p in (tau_act, tau_deact, smoothing))
     z = 0.5 + 1.5 * a
     f = 0.5 * be.tanh(b * (e - a))
@@ -480,16 +421,13 @@ def read_degroote_properties(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
     ``ignore_tendon_compliance``). Raises :class:`DataError` for a value that is not a number
     or a boolean."""
     from gaitflow.io.files import parse_xml, xml_text
-    from gaitflow.muscles.paths import _muscle_elements
-    from gaitflow.muscles.wrapping import _defaults
+    from gaitflow.muscles.muscle_set import osim_muscles
 
     path = Path(osim_path)
     model = parse_xml(path, "Model", "an OpenSim model file")
-    templates = _defaults(model)
     rows = []
-    for muscle in _muscle_elements(model):
-        name, kind = muscle.get("name", ""), muscle.tag
-        sources = [muscle, templates.get(kind)]
+    for muscle in osim_muscles(model):
+        name, kind, sources = muscle.name, muscle.kind, muscle.sources
         row: dict[str, Any] = {"muscle": name}
         for tag, default in OPENSIM_DEFAULTS.items():
             if kind != "DeGrooteFregly2016Muscle" and tag != "ignore_tendon_compliance":
@@ -577,7 +515,7 @@ def rigid_tendon_force(activation: Any, lmt: Any, vmt: Any, params: MuscleSet) -
     ``normalized_fiber_length``, ``normalized_fiber_velocity``, ``cos_pennation``,
     ``active_force_length``, ``passive_force_length``, ``force_velocity``, ``tendon_length``.
     """
-    be = _backend(activation, lmt, vmt)
+    be = backend_of(activation, lmt, vmt)
     a, lmt, vmt = be.value(activation), be.value(lmt), be.value(vmt)
     p = _p(params, be)
     info = _lengths(lmt, 1.0, p, be)
@@ -595,7 +533,7 @@ def force_bounds(lmt: Any, vmt: Any, params: MuscleSet) -> tuple[Any, Any]:
     damping only) and 1, at musculotendon length and lengthening speed. The tendon force is
     affine in activation: F(a) = f_min + a (f_max - f_min)."""
     lo = rigid_tendon_force(0.0, lmt, vmt, params)
-    fmax = _p(params, _backend(lmt, vmt))["fmax"]
+    fmax = _p(params, backend_of(lmt, vmt))["fmax"]
     active_along = fmax * (lo["active_force_length"] * lo["force_velocity"]) * lo["cos_pennation"]
     return lo["tendon_force"], lo["tendon_force"] + active_along
 
@@ -625,7 +563,7 @@ def compliant_tendon_force(activation: Any, lmt: Any, normalized_tendon_force: A
     if mode == "implicit" and normalized_tendon_force_derivative is None:
         raise ValueError("implicit mode needs normalized_tendon_force_derivative")
     dft_in = 0.0 if normalized_tendon_force_derivative is None else normalized_tendon_force_derivative
-    be = _backend(activation, lmt, normalized_tendon_force, vmt, dft_in)
+    be = backend_of(activation, lmt, normalized_tendon_force, vmt, dft_in)
     a, lmt, ft, vmt = (be.value(x) for x in (activation, lmt, normalized_tendon_force, vmt))
     p = _p(params, be)
     c1, c2, c3 = TENDON_COEFFICIENTS
@@ -680,7 +618,7 @@ def equilibrium_normalized_tendon_force(activation: Any, lmt: Any, params: Muscl
 
     Raises :class:`SolverError` naming the muscles whose residual has the same sign at both
     ends of [0, 5] (no equilibrium there; OpenSim throws as well)."""
-    if any(_is_casadi(x) for x in (activation, lmt, vmt, normalized_tendon_force_derivative)):
+    if any(is_casadi(x) for x in (activation, lmt, vmt, normalized_tendon_force_derivative)):
         raise TypeError("equilibrium_normalized_tendon_force is numeric: use equilibrium_residual as a "
                         "constraint in a CasADi problem")
     shape = np.broadcast_shapes(np.shape(activation), np.shape(lmt), np.shape(vmt),

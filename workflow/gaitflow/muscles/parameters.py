@@ -29,8 +29,7 @@ import pandas as pd
 
 from gaitflow.errors import DataError
 from gaitflow.io.files import parse_xml, xml_text
-from gaitflow.muscles.paths import _muscle_elements
-from gaitflow.muscles.wrapping import _defaults
+from gaitflow.muscles.muscle_set import osim_muscles
 
 __all__ = ["read_muscle_parameters", "COLUMNS", "UNITS"]
 
@@ -107,11 +106,9 @@ def read_muscle_parameters(osim_path: str | os.PathLike[str]) -> pd.DataFrame:
     """
     path = Path(osim_path)
     model = parse_xml(path, "Model", "an OpenSim model file")
-    templates = _defaults(model)
     rows = []
-    for muscle in _muscle_elements(model):
-        name, kind = muscle.get("name", ""), muscle.tag
-        sources = [muscle, templates.get(kind)]
+    for muscle in osim_muscles(model):
+        name, kind, sources = muscle.name, muscle.kind, muscle.sources
         row: dict[str, object] = {"muscle": name, "type": kind}
         for tag, default in _MUSCLE_DEFAULTS.items():
             value = _number(sources, tag, name, path)

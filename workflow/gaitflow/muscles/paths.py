@@ -50,6 +50,7 @@ import numpy as np
 from gaitflow.errors import ModelError
 from gaitflow.io.files import parse_xml, xml_numbers, xml_text
 from gaitflow.muscles import wrapping as _w
+from gaitflow.muscles.muscle_set import osim_muscles
 from gaitflow.muscles.wrapping import WrapObject, read_wrap_objects
 
 __all__ = [
@@ -252,17 +253,6 @@ def _read_point(
     )
 
 
-def _is_muscle(element: ET.Element) -> bool:
-    return element.tag.endswith("Muscle") or element.tag.endswith("Muscle_Deprecated")
-
-
-def _muscle_elements(model: ET.Element) -> list[ET.Element]:
-    """Every muscle of the model: its ForceSet and (OpenSim 4) its ``<components>`` list, e.g.
-    2D_gait.osim (the ``<defaults>`` templates excluded)."""
-    found = model.findall("ForceSet/objects/*") + model.findall("components/*")
-    return [f for f in found if _is_muscle(f)]
-
-
 def read_muscle_paths(osim_path: str | os.PathLike[str]) -> dict[str, MusclePath]:
     """Path (points, wraps, coordinates) of every muscle with a GeometryPath, by name.
 
@@ -276,15 +266,12 @@ def read_muscle_paths(osim_path: str | os.PathLike[str]) -> dict[str, MusclePath
     ground = model.find("Ground")
     ground_name = ground.get("name", GROUND) if ground is not None else GROUND
     ranges = _coordinate_ranges(model, path)
-    wrap_names = {element.get("name", "") for _, element in _w._wrap_object_elements(model)}
-    templates = _w._defaults(model)
+    wrap_names = {element.get("name", "") for _, element in _w.wrap_object_elements(model)}
 
     paths: dict[str, MusclePath] = {}
-    for muscle in _muscle_elements(model):
-        name = muscle.get("name", "")
+    for muscle in osim_muscles(model):
+        name = muscle.name
         geometry = muscle.find("GeometryPath")
-        if geometry is None and muscle.tag in templates:
-            geometry = templates[muscle.tag].find("GeometryPath")
         if geometry is None:
             continue  # e.g. a FunctionBasedPath: no geometry to compute
         points = [

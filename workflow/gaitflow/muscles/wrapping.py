@@ -54,6 +54,7 @@ import numpy as np
 
 from gaitflow.errors import ModelError
 from gaitflow.io.files import parse_xml, xml_numbers, xml_text
+from gaitflow.muscles.muscle_set import osim_defaults
 
 __all__ = [
     "NO_WRAP",
@@ -209,15 +210,6 @@ def _floats(
     return list(default) if values is None else values
 
 
-def _defaults(model: ET.Element) -> dict[str, ET.Element]:
-    """Type -> template object of the model's ``<defaults>`` (used for absent properties)."""
-    found: dict[str, ET.Element] = {}
-    for parent in model.iter("defaults"):
-        for child in parent:
-            found.setdefault(child.tag, child)
-    return found
-
-
 def _wrap_object(element: ET.Element, body: str, template: ET.Element | None, path: Path) -> WrapObject:
     kind, name = element.tag, element.get("name", "")
     owner = f"{kind} {name!r} on body {body!r}"
@@ -268,7 +260,7 @@ def _wrap_object(element: ET.Element, body: str, template: ET.Element | None, pa
     return obj
 
 
-def _wrap_object_elements(model: ET.Element) -> list[tuple[str, ET.Element]]:
+def wrap_object_elements(model: ET.Element) -> list[tuple[str, ET.Element]]:
     """(body name, wrap object element) for every body (3.x/4.x BodySet, 4.x Ground)."""
     owners = list(model.findall("BodySet/objects/Body")) + list(model.findall("Ground"))
     found = []
@@ -291,9 +283,9 @@ def read_wrap_objects(osim_path: str | os.PathLike[str]) -> dict[str, WrapObject
 
 
 def _read_wrap_objects(model: ET.Element, path: Path) -> dict[str, WrapObject]:
-    templates = _defaults(model)
+    templates = osim_defaults(model)
     objects: dict[str, WrapObject] = {}
-    for body, element in _wrap_object_elements(model):
+    for body, element in wrap_object_elements(model):
         obj = _wrap_object(element, body, templates.get(element.tag), path)
         objects.setdefault(obj.name, obj)
     return objects
