@@ -51,12 +51,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import casadi as ca
 import numpy as np
 import pinocchio as pin
 
 from gaitflow.errors import DataError, ModelError
 from gaitflow.io.files import parse_xml
+from gaitflow.symbolic.backend import backend as backend_named
 
 __all__ = [
     "SmoothContactParameters",
@@ -213,49 +213,6 @@ def half_space_plane(half_space: Any) -> tuple[np.ndarray, np.ndarray]:
 # --------------------------------------------------------------------------------------------
 
 
-class _Numpy:
-    tanh = staticmethod(np.tanh)
-    sqrt = staticmethod(np.sqrt)
-    fmin = staticmethod(np.minimum)
-    cross = staticmethod(np.cross)
-
-    @staticmethod
-    def vec(x: Any) -> np.ndarray:
-        a = np.asarray(x, dtype=float).reshape(-1)
-        if a.shape != (3,):
-            raise ValueError(f"expected a 3-vector, got shape {np.shape(x)}")
-        return a
-
-    @staticmethod
-    def dot(a: np.ndarray, b: np.ndarray) -> Any:
-        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-class _Casadi:
-    tanh = staticmethod(ca.tanh)
-    sqrt = staticmethod(ca.sqrt)
-    fmin = staticmethod(ca.fmin)
-    cross = staticmethod(ca.cross)
-
-    @staticmethod
-    def vec(x: Any) -> Any:
-        if isinstance(x, (ca.SX, ca.MX, ca.DM)):
-            v = x
-        elif isinstance(x, (list, tuple)) and any(isinstance(e, (ca.SX, ca.MX)) for e in x):
-            v = ca.vertcat(*x)
-        else:
-            v = ca.DM(np.asarray(x, dtype=float).reshape(-1))
-        if v.shape == (1, 3):
-            v = v.T
-        if v.shape != (3, 1):
-            raise ValueError(f"expected a 3-vector, got shape {v.shape}")
-        return v
-
-    @staticmethod
-    def dot(a: Any, b: Any) -> Any:
-        return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
 def _is_zero(x: Any) -> bool:
     return isinstance(x, (int, float, np.floating, np.integer)) and float(x) == 0.0
 
@@ -280,12 +237,7 @@ def sphere_half_space_force(sphere_position: Any, sphere_velocity: Any, radius: 
     be symbolic), ``"numpy"`` takes array-likes and returns float arrays of shape (3,).
     The torque about a body origin ``o`` is ``cross(point - o, force)``.
     """
-    if backend == "numpy":
-        xp: Any = _Numpy
-    elif backend == "casadi":
-        xp = _Casadi
-    else:
-        raise ValueError(f"backend must be 'casadi' or 'numpy', got {backend!r}")
+    xp = backend_named(backend)
     p = xp.vec(sphere_position)
     vp = xp.vec(sphere_velocity)
     p0 = xp.vec(plane_point)
