@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
-__all__ = ["coordinate_units", "force_sharing_frame_units", "generalized_force_units", "grf_units", "solution_units"]
+from collections.abc import Iterable
+
+__all__ = ["coordinate_units", "force_sharing_frame_units", "gait_2d_units", "generalized_force_units", "grf_units",
+           "iteration_units", "solution_units"]
 
 
 def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict[str, str]:  # noqa: ANN001 - OsimModel
@@ -80,3 +83,37 @@ def _frame_unit(column: str) -> str:
         return "1"
     return "rad"
 
+
+def gait_2d_units(table_columns: Iterable[str]) -> dict[str, str]:
+    """Units of a 2D gait solution or reference table (the 2D model: pelvis_tx and pelvis_ty
+    translate, every other coordinate rotates): time and ``*_s`` (s); ``*.fx/fy/fz`` (N);
+    coordinates (rad or m) and their ``.speed``/``.acceleration``, also as ``ref.<coordinate>``;
+    any other dotted column (activations, excitations, actuator controls) "1". ``table_columns``
+    may be the table itself (a DataFrame iterates its column names)."""
+    units = {}
+    for c in table_columns:
+        base = c.removeprefix("ref.").split(".")[0]
+        linear = base in ("pelvis_tx", "pelvis_ty")
+        if c == "time" or c.endswith("_s"):
+            units[c] = "s"
+        elif c.split(".")[-1] in ("fx", "fy", "fz"):
+            units[c] = "N"
+        elif c.endswith(".speed"):
+            units[c] = "m/s" if linear else "rad/s"
+        elif c.endswith(".acceleration"):
+            units[c] = "m/s^2" if linear else "rad/s^2"
+        elif "." in c.removeprefix("ref."):
+            units[c] = "1"
+        else:
+            units[c] = "m" if linear else "rad"
+    return units
+
+
+def iteration_units(table_columns: Iterable[str]) -> dict[str, str]:
+    """Units of an IOC iteration log or a GA evaluation log: ``*_s`` (s), ``rmse_hip/knee/ankle``
+    (rad), ``rmse_grf_*`` (BW), everything else (weights, costs, counts, errors) "1"."""
+    units = {}
+    for c in table_columns:
+        units[c] = "s" if c.endswith("_s") else "rad" if c.startswith("rmse_") and c[5:] in ("hip", "knee", "ankle") \
+            else "BW" if c.startswith("rmse_grf") else "1"
+    return units
