@@ -1,4 +1,5 @@
-"""The GA baseline (pymoo): every inner solve is counted, failures are recorded, bounds hold."""
+"""The GA baseline (pymoo): every inner solve is counted, failures are recorded, bounds hold, and
+the generations improve on the first."""
 
 from __future__ import annotations
 
@@ -24,9 +25,21 @@ def test_ga_counts_every_solve_and_improves() -> None:
     assert list(res.log["solves"]) == list(range(1, len(calls) + 1))
     w = res.log[["w1", "w2", "w3", "w4"]].to_numpy()
     assert (w >= 0).all() and (w <= 4).all()  # uniform in [0, 4]
-    first_gen = res.log["fitness"].iloc[:12].min()
-    assert res.fitness <= first_gen
+    assert res.fitness == res.log["fitness"].min()  # the reported best is the best evaluation
     assert res.fitness == pytest.approx(float(np.sum((res.weights - TRUE) ** 2)))
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
+def test_ga_improves_over_the_generations(seed: int) -> None:
+    """On a smooth bowl, the best and the median of the last generation's evaluations are less than
+    half those of the first (random sampling would leave them alike: each generation of a
+    population of 12 evaluates 12 new weight vectors)."""
+    res = run_genetic(lambda w: Evaluation(float(np.sum((w - TRUE) ** 2)), 1, "ok", {}), population=12,
+                      generations=10, seed=seed)
+    fitness = res.log["fitness"].to_numpy().reshape(10, 12)  # generation x evaluation
+    first, last = fitness[0], fitness[-1]
+    assert last.min() < 0.5 * first.min()
+    assert np.median(last) < 0.5 * np.median(first)
 
 
 def test_gait_fitness_retries_counts_and_records_failures() -> None:
