@@ -13,8 +13,8 @@ a cost term than the reference, that term's weight grows. Stops after ``max_iter
 or when |w_new - w| / max(|w|, 1e-12) < ``tolerance`` (infinity norm) with no weight held at
 its lower bound (a held weight stands still until its bound is halved).
 
-The inner problems are an :class:`InnerProblem` (the walking problem in
-:mod:`gaitflow.studies.adaptive_ioc.walking`, or a toy in the tests). A failed inner solve is recorded (status,
+The inner problems are any :class:`InnerProblem` (e.g. the adaptive_ioc study's
+``WalkingInner``, or a toy in the tests). A failed inner solve is recorded (status,
 iterations, time) and retried once cold from the last good solution's trajectories; if that fails
 too the update is skipped (the weights stay) rather than computed from a failed solution, and
 ``max_failures`` consecutive failed iterations stop the run with status ``inner_failed``.

@@ -1,11 +1,12 @@
-"""Genetic-algorithm baseline of the adaptive-IOC study: pymoo's single-objective GA over the
-four cost weights, sampled uniformly in [lower, upper] ([0, 4]); population 40 by default.
+"""Genetic-algorithm baseline for cost-weight identification: pymoo's single-objective GA over
+``n_weights`` weights, sampled uniformly in [lower, upper] ([0, 4]); population 40 by default.
 
-Fitness of a weight vector = the sum of the RMSEs of hip, knee and ankle angles (rad) and GRF x, y
-(body weights) between the gait predicted with those weights and the reference
-(:func:`gaitflow.studies.adaptive_ioc.walking.signal_errors`, ``rmse_sum``). Every inner solve is counted (a
-failed solve is retried once cold from the base solution, and both count); a weight vector whose
-solves fail gets the fitness ``failed_fitness`` and its status is recorded.
+The fitness of a weight vector is the caller's (:func:`run_genetic` takes any ``evaluate``);
+:func:`gait_fitness` makes one from a prediction ``predict(w, warm)`` and an error function with
+``rmse_sum`` (the adaptive_ioc study: the sum of the RMSEs of hip, knee and ankle angles (rad) and
+GRF x, y (body weights) between the predicted gait and the reference). Every inner solve is counted
+(a failed solve is retried once cold, and both count); a weight vector whose solves fail gets the
+fitness ``failed_fitness`` and its status is recorded.
 """
 
 from __future__ import annotations
