@@ -7,7 +7,7 @@ from _common import rule_logging
 from gaitflow.studies.adaptive_ioc.report import write_report
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         inp = snakemake.input
         written = write_report(

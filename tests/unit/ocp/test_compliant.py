@@ -54,7 +54,7 @@ def solved():
     return model, polys, muscles, ref, problem, sol
 
 
-def _lengths_and_speeds(problem, polys, sol) -> tuple[np.ndarray, np.ndarray]:  # noqa: ANN001
+def _lengths_and_speeds(problem, polys, sol) -> tuple[np.ndarray, np.ndarray]:
     index = {c: i for i, c in enumerate(problem.coordinates)}
     q, qd = sol.states["q"], sol.states["qd"]
     lmt, vmt = [], []

@@ -19,7 +19,7 @@ from tests.models import SHIPPED_MODELS
 MODELS = ["2d", "rajagopal", "armless18", "gait2392", "falisse"]
 
 
-def _body_positions(model, q: np.ndarray) -> dict[str, np.ndarray]:  # noqa: ANN001
+def _body_positions(model, q: np.ndarray) -> dict[str, np.ndarray]:
     pm = model.pin_model
     data = pm.createData()
     pin.framesForwardKinematics(pm, data, model.q_pin(q))

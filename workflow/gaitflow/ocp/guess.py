@@ -33,7 +33,8 @@ def from_data(time: np.ndarray, values: Mapping[str, np.ndarray], n_intervals: i
     return {k: np.vstack([np.interp(mesh, s, row) for row in np.atleast_2d(v)]) for k, v in values.items()}
 
 
-def decimated(time: np.ndarray, values: Mapping[str, np.ndarray], n_intervals: int, every: int = 10) -> dict[str, np.ndarray]:
+def decimated(time: np.ndarray, values: Mapping[str, np.ndarray], n_intervals: int,
+              every: int = 10) -> dict[str, np.ndarray]:
     """Every ``every``-th frame (and the last), linearly interpolated onto the mesh."""
     idx = np.unique(np.r_[np.arange(0, len(time), every), len(time) - 1])
     return from_data(np.asarray(time)[idx], {k: np.atleast_2d(v)[:, idx] for k, v in values.items()}, n_intervals)
