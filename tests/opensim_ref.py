@@ -15,6 +15,7 @@ import json
 import pickle
 import sys
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -604,6 +605,171 @@ def degroote_activation(model: str, smoothing: float, cases: list[dict]) -> dict
     return {"derivative": {n: np.array(v) for n, v in out.items()},
             "time_constants": {mus.getName(): (mus.get_activation_time_constant(), mus.get_deactivation_time_constant())
                                for mus in muscles}}
+
+
+# ---- functions (model.functions), muscle paths and Hill parameters ----------------------------
+
+
+def function_values(sets: list[dict], models: list[dict], workdir: str) -> dict:
+    """OpenSim's values and derivatives of function elements: ``sets`` of XML snippets (one
+    FunctionSet file each, written to ``workdir``) at their abscissae, and the TransformAxis /
+    MovingPathPoint / CoordinateCouplerConstraint functions of loaded ``models``
+    (tests/unit/model/test_functions.py)."""
+    osim = _osim()
+    workdir = Path(workdir)
+
+    def evaluate(f, xs: list[float], orders: list[int]) -> dict:
+        out: dict[str, Any] = {"class": f.getConcreteClassName()}
+        for order in orders:
+            if order == 0:
+                out["0"] = [f.calcValue(osim.Vector(1, x)) for x in xs]
+                continue
+            components = osim.StdVectorInt([0] * order)
+            try:
+                out[str(order)] = [f.calcDerivative(components, osim.Vector(1, x)) for x in xs]
+            except RuntimeError as exc:  # e.g. SimmSpline beyond order 2
+                out[str(order)] = str(exc)
+        return out
+
+    out_sets = []
+    for k, group in enumerate(sets):
+        path = workdir / f"functions_{k}.xml"
+        path.write_text(
+            f'<?xml version="1.0" encoding="UTF-8" ?>\n<OpenSimDocument Version="{group["version"]}">'
+            f'<FunctionSet name="functions"><objects>{"".join(group["xml"])}</objects></FunctionSet>'
+            "</OpenSimDocument>\n"
+        )
+        fs = osim.FunctionSet(str(path))
+        assert fs.getSize() == len(group["xml"]), (fs.getSize(), len(group["xml"]))
+        out_sets.append([evaluate(fs.get(i), xs, group["orders"]) for i, xs in enumerate(group["xs"])])
+
+    out_models = {}
+    for entry in models:
+        model = osim.Model(entry["path"])
+        model.finalizeFromProperties()
+        found: dict[str, Any] = {}
+        for c in model.getComponentsList():
+            kind = c.getConcreteClassName()
+            if kind == "CustomJoint":
+                transform = osim.CustomJoint.safeDownCast(c).getSpatialTransform()
+                for i in range(6):
+                    axis = transform.getTransformAxis(i)
+                    found[f"{c.getName()}/{axis.getName()}"] = axis.getFunction()
+            elif kind == "MovingPathPoint":
+                point = osim.MovingPathPoint.safeDownCast(c)
+                found[f"{c.getName()}/x_location"] = point.get_x_location()
+                found[f"{c.getName()}/y_location"] = point.get_y_location()
+                found[f"{c.getName()}/z_location"] = point.get_z_location()
+            elif kind == "CoordinateCouplerConstraint":
+                found[c.getName()] = osim.CoordinateCouplerConstraint.safeDownCast(c).getFunction()
+        out_models[entry["key"]] = {
+            "keys": sorted(found),
+            "values": {key: evaluate(found[key], xs, [0, 1, 2]) for key, xs in entry["xs"].items()
+                       if key in found},
+        }
+    return {"sets": out_sets, "models": out_models}
+
+
+def _all_muscles(model) -> list:
+    opensim = _osim()
+    found = (opensim.Muscle.safeDownCast(c) for c in model.getComponentsList())
+    return [m for m in found if m is not None]
+
+
+def _pose_in_ground(body, state):
+    t = body.getTransformInGround(state)
+    r = t.R()
+    return [[r.get(i, j) for j in range(3)] for i in range(3)], [t.p().get(i) for i in range(3)]
+
+
+def path_states(model: str, n: int, seed: int) -> list:
+    """Body poses, coordinate values and muscle lengths at the default pose and n random ones
+    (tests/unit/muscles/test_paths.py)."""
+    opensim = _osim()
+    m = opensim.Model(model)
+    state = m.initSystem()
+    coords = m.getCoordinateSet()
+    couplers = [c for c in (opensim.CoordinateCouplerConstraint.safeDownCast(k) for k in m.getConstraintSet())
+                if c is not None]
+    rng = np.random.default_rng(seed)
+    out = []
+    for k in range(n + 1):
+        if k:
+            for i in range(coords.getSize()):
+                c = coords.get(i)
+                if not c.getLocked(state):
+                    c.setValue(state, rng.uniform(c.getRangeMin(), c.getRangeMax()), False)
+            for cc in couplers:  # e.g. knee_angle_r_beta follows knee_angle_r
+                names = cc.getIndependentCoordinateNames()
+                x = opensim.Vector(names.getSize(), 0.0)
+                for j in range(names.getSize()):
+                    x.set(j, coords.get(names.get(j)).getValue(state))
+                coords.get(cc.getDependentCoordinateName()).setValue(state, cc.getFunction().calcValue(x), False)
+        m.realizePosition(state)
+        out.append({
+            "poses": {b.getName(): _pose_in_ground(b, state) for b in m.getBodySet()},
+            "q": {coords.get(i).getName(): coords.get(i).getValue(state) for i in range(coords.getSize())},
+            "lengths": {mu.getName(): mu.getLength(state) for mu in _all_muscles(m)},
+        })
+    return out
+
+
+def path_synthetic_wraps(configs: list[dict]) -> list:
+    """Lengths of a two-point path on ground over one wrap object (+ an unused far one)."""
+    opensim = _osim()
+    out = []
+    for c in configs:
+        m = opensim.Model()
+        g = m.getGround()
+        wrap = opensim.WrapSphere() if c["type"] == "sphere" else opensim.WrapCylinder()
+        wrap.setName("w")
+        wrap.set_radius(c["radius"])
+        if c["type"] != "sphere":
+            wrap.set_length(c["length"])
+        wrap.set_quadrant(c["quadrant"])
+        wrap.set_xyz_body_rotation(opensim.Vec3(*c["rotation"]))
+        wrap.set_translation(opensim.Vec3(*c["translation"]))
+        g.addWrapObject(wrap)
+        far = opensim.WrapCylinder()
+        far.setName("far")
+        far.set_radius(0.01)
+        far.set_translation(opensim.Vec3(10, 10, 10))
+        g.addWrapObject(far)
+        path = opensim.PathActuator()
+        path.setName("path")
+        path.addNewPathPoint("p1", g, opensim.Vec3(*c["p1"]))
+        path.addNewPathPoint("p2", g, opensim.Vec3(*c["p2"]))
+        path.updGeometryPath().addPathWrap(wrap)
+        if c["second_wrap"]:
+            path.updGeometryPath().addPathWrap(far)
+        m.addForce(path)
+        state = m.initSystem()
+        m.realizePosition(state)
+        out.append(path.getGeometryPath().getLength(state))
+    return out
+
+
+def muscle_parameters(model: str) -> dict:
+    """The Hill-type parameters OpenSim's getters give for every muscle (tests/unit/muscles/test_parameters.py)."""
+    opensim = _osim()
+    m = opensim.Model(model)
+    m.finalizeFromProperties()
+    rows = {}
+    for mu in _all_muscles(m):
+        typed = getattr(opensim, mu.getConcreteClassName()).safeDownCast(mu)
+        rows[mu.getName()] = {
+            "type": mu.getConcreteClassName(),
+            "max_isometric_force": mu.getMaxIsometricForce(),
+            "optimal_fiber_length": mu.getOptimalFiberLength(),
+            "tendon_slack_length": mu.getTendonSlackLength(),
+            "pennation_angle_at_optimal": mu.getPennationAngleAtOptimalFiberLength(),
+            "max_contraction_velocity": mu.getMaxContractionVelocity(),
+            "activation_time_constant": typed.get_activation_time_constant()
+            if hasattr(typed, "get_activation_time_constant") else float("nan"),
+            "deactivation_time_constant": typed.get_deactivation_time_constant()
+            if hasattr(typed, "get_deactivation_time_constant") else float("nan"),
+        }
+    return rows
 
 
 def main(argv: list[str]) -> int:

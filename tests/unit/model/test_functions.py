@@ -9,18 +9,15 @@ the TransformAxis / MovingPathPoint / CoordinateCouplerConstraint functions are 
 the models OpenSim loads. Tolerance everywhere: |ours - reference| <= 1e-12 * max(1, |reference|)
 (1e-12 absolute below magnitude 1, relative above); in practice the numpy path is bit-identical.
 
-OpenSim runs in a child interpreter (``_opensim_worker`` below, like tests/opensim_ref.py):
+OpenSim runs in a child interpreter (``function_values`` of tests/opensim_ref.py, through the
+``opensim_ref`` fixture):
 its wheel bundles a libcasadi with the same soname as the casadi wheel, so the two cannot share
 a process. This module therefore never imports opensim, and imports casadi only inside tests.
 """
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import os
-import subprocess
-import sys
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -167,94 +164,10 @@ def _synthetic_xml() -> list[tuple[str, str]]:
     return cases
 
 
-# ---------------------------------------------------------------------------------------------
-# the OpenSim side (child process)
-# ---------------------------------------------------------------------------------------------
-
-
-def _opensim_worker(payload: dict) -> dict:
-    """Runs in a child interpreter: imports opensim (never casadi), returns plain lists."""
-    import opensim as osim
-
-    osim.Logger.removeFileSink()  # it would write opensim.log next to the models
-    osim.Logger.setLevelString("error")
-    workdir = Path(payload["workdir"])
-
-    def evaluate(f, xs: list[float], orders: list[int]) -> dict:
-        out: dict[str, Any] = {"class": f.getConcreteClassName()}
-        for order in orders:
-            if order == 0:
-                out["0"] = [f.calcValue(osim.Vector(1, x)) for x in xs]
-                continue
-            components = osim.StdVectorInt([0] * order)
-            try:
-                out[str(order)] = [f.calcDerivative(components, osim.Vector(1, x)) for x in xs]
-            except RuntimeError as exc:  # e.g. SimmSpline beyond order 2
-                out[str(order)] = str(exc)
-        return out
-
-    sets = []
-    for k, group in enumerate(payload["sets"]):
-        path = workdir / f"functions_{k}.xml"
-        path.write_text(
-            f'<?xml version="1.0" encoding="UTF-8" ?>\n<OpenSimDocument Version="{group["version"]}">'
-            f'<FunctionSet name="functions"><objects>{"".join(group["xml"])}</objects></FunctionSet>'
-            "</OpenSimDocument>\n"
-        )
-        fs = osim.FunctionSet(str(path))
-        assert fs.getSize() == len(group["xml"]), (fs.getSize(), len(group["xml"]))
-        sets.append([evaluate(fs.get(i), xs, group["orders"]) for i, xs in enumerate(group["xs"])])
-
-    models = {}
-    for entry in payload["models"]:
-        model = osim.Model(entry["path"])
-        model.finalizeFromProperties()
-        found: dict[str, Any] = {}
-        for c in model.getComponentsList():
-            kind = c.getConcreteClassName()
-            if kind == "CustomJoint":
-                transform = osim.CustomJoint.safeDownCast(c).getSpatialTransform()
-                for i in range(6):
-                    axis = transform.getTransformAxis(i)
-                    found[f"{c.getName()}/{axis.getName()}"] = axis.getFunction()
-            elif kind == "MovingPathPoint":
-                point = osim.MovingPathPoint.safeDownCast(c)
-                found[f"{c.getName()}/x_location"] = point.get_x_location()
-                found[f"{c.getName()}/y_location"] = point.get_y_location()
-                found[f"{c.getName()}/z_location"] = point.get_z_location()
-            elif kind == "CoordinateCouplerConstraint":
-                found[c.getName()] = osim.CoordinateCouplerConstraint.safeDownCast(c).getFunction()
-        models[entry["key"]] = {
-            "keys": sorted(found),
-            "values": {key: evaluate(found[key], xs, [0, 1, 2]) for key, xs in entry["xs"].items()
-                       if key in found},
-        }
-    return {"sets": sets, "models": models}
-
-
-def _run_opensim(payload: dict, workdir: Path) -> dict:
-    payload = dict(payload, workdir=str(workdir))
-    args, out = workdir / "payload.json", workdir / "result.json"
-    args.write_text(json.dumps(payload))
-    code = (
-        "import json, sys\n"
-        "from tests.unit.model.test_functions import _opensim_worker\n"
-        "result = _opensim_worker(json.load(open(sys.argv[1])))\n"
-        "json.dump(result, open(sys.argv[2], 'w'))\n"
-    )
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")]),
-               OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
-    proc = subprocess.run([sys.executable, "-c", code, str(args), str(out)], cwd=workdir, env=env,
-                          capture_output=True, text=True, timeout=300)
-    if proc.returncode != 0:
-        raise AssertionError(f"OpenSim reference failed:\n{proc.stdout}\n{proc.stderr}")
-    return json.loads(out.read_text())
-
-
 class Reference:
     """Our functions, their samples and OpenSim's values for them."""
 
-    def __init__(self, workdir: Path) -> None:
+    def __init__(self, opensim_ref: Any, workdir: Path) -> None:
         self.shipped: dict[str, list[tuple[ET.Element, Function, np.ndarray]]] = {}
         self.holders: dict[str, dict[str, tuple[Function, np.ndarray]]] = {}
         self.synthetic: list[tuple[str, Function, np.ndarray]] = []
@@ -283,7 +196,7 @@ class Reference:
             sets.append({"version": version, "orders": [0, 1, 2, 3],
                          "xml": [self.synthetic[i][0] for i in indices],
                          "xs": [self.synthetic[i][2].tolist() for i in indices]})
-        result = _run_opensim({"sets": sets, "models": models}, workdir)
+        result = opensim_ref("function_values", sets=sets, models=models, workdir=str(workdir))
         self.shipped_values = dict(zip(self.shipped, result["sets"][: len(ALL_OSIM)]))
         self.synthetic_values: list[dict] = [{}] * len(self.synthetic)
         for indices, values in zip(self.synthetic_sets, result["sets"][len(ALL_OSIM):]):
@@ -293,10 +206,8 @@ class Reference:
 
 
 @pytest.fixture(scope="module")
-def reference(tmp_path_factory: pytest.TempPathFactory) -> Reference:
-    if importlib.util.find_spec("opensim") is None:
-        pytest.skip("OpenSim 4.6 (pip install opensim) is the test-only reference and is not installed")
-    return Reference(tmp_path_factory.mktemp("opensim_functions"))
+def reference(opensim_ref: Any, tmp_path_factory: pytest.TempPathFactory) -> Reference:
+    return Reference(opensim_ref, tmp_path_factory.mktemp("opensim_functions"))
 
 
 def _expected_class(f: Function) -> str:

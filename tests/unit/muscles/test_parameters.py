@@ -1,7 +1,7 @@
 """gaitflow.muscles.parameters: Hill-type parameters of every muscle, equal to OpenSim's getters.
 
-The OpenSim side runs in a child interpreter (see tests/unit/test_muscle_paths.py: OpenSim
-and casadi cannot share a process) and is skipped where opensim is not installed.
+The OpenSim side runs in a child interpreter (``muscle_parameters`` of tests/opensim_ref.py,
+through the ``opensim_ref`` fixture: OpenSim and casadi cannot share a process).
 """
 
 from __future__ import annotations
@@ -107,18 +107,13 @@ def test_bad_numbers_and_files(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def opensim_parameters(tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
+def opensim_parameters(opensim_ref, tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # noqa: ANN001
+    # one interpreter per model: OpenSim registers a file's <defaults> for the whole process, and
+    # the synthetic model's template leaves properties out
     synthetic = tmp_path_factory.mktemp("synthetic") / "synthetic.osim"
     synthetic.write_text(_SYNTHETIC)
-    models = {key: str(path) for key, (path, _, _) in MODELS.items()}
-    jobs = [{"function": "muscle_parameters", "model": path} for path in models.values()]
-    results = _paths._opensim(jobs, tmp_path_factory.mktemp("opensim_parameters"))
-    out = {key: (path, result) for (key, path), result in zip(models.items(), results)}
-    # OpenSim registers a file's <defaults> for the whole process: the synthetic model (whose
-    # template leaves properties out) gets a fresh interpreter
-    job = [{"function": "muscle_parameters", "model": str(synthetic)}]
-    out["synthetic"] = (str(synthetic), _paths._opensim(job, tmp_path_factory.mktemp("opensim_synthetic"))[0])
-    return out
+    models = {key: str(path) for key, (path, _, _) in MODELS.items()} | {"synthetic": str(synthetic)}
+    return {key: (path, opensim_ref("muscle_parameters", model=path)) for key, path in models.items()}
 
 
 @pytest.mark.parametrize("key", [*MODELS, "synthetic"])

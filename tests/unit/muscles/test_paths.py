@@ -7,18 +7,13 @@ poses of every shipped model and of random synthetic cylinder / sphere wraps.
 
 OpenSim cannot share a process with the casadi gaitflow uses (both bundle a libcasadi of the
 same soname, see tests/opensim_ref.py), so the OpenSim side runs in a child interpreter
-(:func:`_opensim`, script :data:`_REFERENCE`), which removes OpenSim's log file sink right
-after importing it; the tests skip where the opensim package is not installed.
+(``path_states`` and ``path_synthetic_wraps`` of tests/opensim_ref.py, through the
+``opensim_ref`` fixture), which removes OpenSim's log file sink right after importing it.
 """
 
 from __future__ import annotations
 
-import importlib.util
-import json
 import math
-import pickle
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -342,140 +337,17 @@ def test_unreadable_files(tmp_path: Path) -> None:
 
 
 # --------------------------------------------------------------------------- against OpenSim
-_REFERENCE = r'''
-import json, pickle, sys
-import numpy as np
-import opensim
-opensim.Logger.removeFileSink()  # it would write opensim.log next to the models in data/
-opensim.Logger.setLevelString("error")
-
-
-def _muscles(model):
-    found = (opensim.Muscle.safeDownCast(c) for c in model.getComponentsList())
-    return [m for m in found if m is not None]
-
-
-def _pose(body, state):
-    t = body.getTransformInGround(state)
-    r = t.R()
-    return [[r.get(i, j) for j in range(3)] for i in range(3)], [t.p().get(i) for i in range(3)]
-
-
-def model_states(model, n, seed):
-    """Body poses, coordinate values and muscle lengths at the default pose and n random ones."""
-    m = opensim.Model(model)
-    state = m.initSystem()
-    coords = m.getCoordinateSet()
-    couplers = [c for c in (opensim.CoordinateCouplerConstraint.safeDownCast(k) for k in m.getConstraintSet())
-                if c is not None]
-    rng = np.random.default_rng(seed)
-    out = []
-    for k in range(n + 1):
-        if k:
-            for i in range(coords.getSize()):
-                c = coords.get(i)
-                if not c.getLocked(state):
-                    c.setValue(state, rng.uniform(c.getRangeMin(), c.getRangeMax()), False)
-            for cc in couplers:  # e.g. knee_angle_r_beta follows knee_angle_r
-                names = cc.getIndependentCoordinateNames()
-                x = opensim.Vector(names.getSize(), 0.0)
-                for j in range(names.getSize()):
-                    x.set(j, coords.get(names.get(j)).getValue(state))
-                coords.get(cc.getDependentCoordinateName()).setValue(state, cc.getFunction().calcValue(x), False)
-        m.realizePosition(state)
-        out.append({
-            "poses": {b.getName(): _pose(b, state) for b in m.getBodySet()},
-            "q": {coords.get(i).getName(): coords.get(i).getValue(state) for i in range(coords.getSize())},
-            "lengths": {mu.getName(): mu.getLength(state) for mu in _muscles(m)},
-        })
-    return out
-
-
-def synthetic(configs):
-    """Lengths of a two-point path on ground over one wrap object (+ an unused far one)."""
-    out = []
-    for c in configs:
-        m = opensim.Model()
-        g = m.getGround()
-        wrap = opensim.WrapSphere() if c["type"] == "sphere" else opensim.WrapCylinder()
-        wrap.setName("w")
-        wrap.set_radius(c["radius"])
-        if c["type"] != "sphere":
-            wrap.set_length(c["length"])
-        wrap.set_quadrant(c["quadrant"])
-        wrap.set_xyz_body_rotation(opensim.Vec3(*c["rotation"]))
-        wrap.set_translation(opensim.Vec3(*c["translation"]))
-        g.addWrapObject(wrap)
-        far = opensim.WrapCylinder()
-        far.setName("far")
-        far.set_radius(0.01)
-        far.set_translation(opensim.Vec3(10, 10, 10))
-        g.addWrapObject(far)
-        path = opensim.PathActuator()
-        path.setName("path")
-        path.addNewPathPoint("p1", g, opensim.Vec3(*c["p1"]))
-        path.addNewPathPoint("p2", g, opensim.Vec3(*c["p2"]))
-        path.updGeometryPath().addPathWrap(wrap)
-        if c["second_wrap"]:
-            path.updGeometryPath().addPathWrap(far)
-        m.addForce(path)
-        state = m.initSystem()
-        m.realizePosition(state)
-        out.append(path.getGeometryPath().getLength(state))
-    return out
-
-
-def muscle_parameters(model):
-    m = opensim.Model(model)
-    m.finalizeFromProperties()
-    rows = {}
-    for mu in _muscles(m):
-        typed = getattr(opensim, mu.getConcreteClassName()).safeDownCast(mu)
-        rows[mu.getName()] = {
-            "type": mu.getConcreteClassName(),
-            "max_isometric_force": mu.getMaxIsometricForce(),
-            "optimal_fiber_length": mu.getOptimalFiberLength(),
-            "tendon_slack_length": mu.getTendonSlackLength(),
-            "pennation_angle_at_optimal": mu.getPennationAngleAtOptimalFiberLength(),
-            "max_contraction_velocity": mu.getMaxContractionVelocity(),
-            "activation_time_constant": typed.get_activation_time_constant()
-            if hasattr(typed, "get_activation_time_constant") else float("nan"),
-            "deactivation_time_constant": typed.get_deactivation_time_constant()
-            if hasattr(typed, "get_deactivation_time_constant") else float("nan"),
-        }
-    return rows
-
-
-jobs = json.loads(open(sys.argv[1]).read())
-results = [globals()[job.pop("function")](**job) for job in jobs]
-open(sys.argv[2], "wb").write(pickle.dumps(results))
-'''
-
-
-def _opensim(jobs: list[dict], workdir: Path) -> list:
-    """Run ``jobs`` (dicts with "function" and its keyword arguments) in a child interpreter."""
-    if importlib.util.find_spec("opensim") is None:
-        pytest.skip("OpenSim 4.6 (pip install opensim) is the test-only reference and is not installed")
-    workdir.mkdir(parents=True, exist_ok=True)
-    args, out = workdir / "jobs.json", workdir / "results.pkl"
-    args.write_text(json.dumps(jobs))
-    proc = subprocess.run([sys.executable, "-c", _REFERENCE, str(args), str(out)], cwd=workdir,
-                          capture_output=True, text=True, timeout=600)
-    if proc.returncode != 0:
-        raise AssertionError(f"OpenSim reference failed:\n{proc.stdout}\n{proc.stderr}")
-    return pickle.loads(out.read_bytes())
 
 
 N_STATES = {"rajagopal": 40, "moco18": 40, "gait1018": 30, "gait2d": 30, "gait2392": 20}
 
 
 @pytest.fixture(scope="module")
-def opensim_states(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict]]:
+def opensim_states(opensim_ref) -> dict[str, list[dict]]:  # noqa: ANN001 - the conftest fixture
     logs_before = set(DATA.rglob("opensim.log"))
-    jobs = [{"function": "model_states", "model": str(MODELS[k]), "n": N_STATES[k], "seed": 7} for k in MODELS]
-    results = _opensim(jobs, tmp_path_factory.mktemp("opensim_paths"))
+    results = {k: opensim_ref("path_states", model=str(MODELS[k]), n=N_STATES[k], seed=7) for k in MODELS}
     assert set(DATA.rglob("opensim.log")) == logs_before, "OpenSim wrote a log file under data/"
-    return dict(zip(MODELS, results))
+    return results
 
 
 def _worst_errors(key: str, states: list[dict]) -> dict[str, tuple[float, str, int]]:
@@ -530,14 +402,14 @@ def _synthetic_configs(n: int, seed: int) -> list[dict]:
     return configs
 
 
-def test_synthetic_wraps_match_opensim(tmp_path: Path) -> None:
+def test_synthetic_wraps_match_opensim(opensim_ref) -> None:  # noqa: ANN001 - the conftest fixture
     """Random cylinders (all quadrants, short/long, one or two PathWraps) and spheres, 1e-9 m.
 
     These cover OpenSim's quadrant and far-side rules beyond the shipped models (measured
     over 3000 such cases: <= 2e-12 m, on lengths up to 17 m where OpenSim's multi-wrap
     tangent-point iteration winds round the cylinder several times)."""
     configs = _synthetic_configs(180, seed=11)
-    [reference] = _opensim([{"function": "synthetic", "configs": configs}], tmp_path)
+    reference = opensim_ref("path_synthetic_wraps", configs=configs)
     errors, wrapped = [], 0
     for c, ref in zip(configs, reference):
         cls = W.WrapSphere if c["type"] == "sphere" else W.WrapCylinder
