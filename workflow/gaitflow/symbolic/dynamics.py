@@ -33,10 +33,6 @@ __all__ = ["SymbolicModel", "center_of_mass", "frame_placements", "joint_placeme
 Vec = ca.SX | ca.MX
 
 
-def _skew(v):  # noqa: ANN001, ANN202
-    return ca.vertcat(ca.horzcat(0, -v[2], v[1]), ca.horzcat(v[2], 0, -v[0]), ca.horzcat(-v[1], v[0], 0))
-
-
 def _axis_angle(axis: np.ndarray, angle):  # noqa: ANN001, ANN202
     k = ca.DM(_np_skew(axis))
     return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
@@ -53,10 +49,6 @@ class _SE3:
 
     def __mul__(self, other: _SE3) -> _SE3:
         return _SE3(self.rotation @ other.rotation, self.translation + self.rotation @ other.translation)
-
-    def act_motion(self, v, w):  # noqa: ANN001, ANN201
-        rw = self.rotation @ w
-        return self.rotation @ v + ca.cross(self.translation, rw), rw
 
     def act_inv_motion(self, v, w):  # noqa: ANN001, ANN201
         rt = self.rotation.T

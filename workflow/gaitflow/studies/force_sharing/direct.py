@@ -131,7 +131,6 @@ class DirectSolver:
         self.span = span
         # per-frame data columns: the torque rows and every term's g = a' x + b' (x scaled)
         cols: list[np.ndarray] = [(data.moment_arms * span[:, None, :]).reshape(n_t, n_j * n_m)]
-        layout: list[tuple[str, int]] = [("A", n_j * n_m)]
         for term in self.terms:
             cols += [term.a * span, term.a * data.f_min + term.b]
             if term.kind == "mean":

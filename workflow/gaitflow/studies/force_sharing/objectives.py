@@ -36,7 +36,6 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from typing import Any
 
 import numpy as np
 
@@ -223,26 +222,3 @@ def objective_scales(data: FrameData, terms: Sequence[Term]) -> np.ndarray:
 
 def normalised(terms: Sequence[Term], scales: np.ndarray) -> list[Term]:
     return [t.scaled(float(s)) for t, s in zip(terms, scales)]
-
-
-def term_expression(term: Term, x: Any, f_min: np.ndarray, span: np.ndarray, divide_by: Any = None) -> tuple[Any, Any]:
-    """CasADi pieces of one term for all frames at once, in the scaled variable
-    x = (f - f_min)/span (n_m x n_t SX/MX matrix; muscles down, frames across).
-
-    Returns (g, h): g = a f + b (n_m x n_t) and, for mean terms, h summed over muscles (1 x n_t),
-    each h_i divided by ``divide_by`` (1 x n_t) first if given."""
-    import casadi as ca
-
-    a = term.a * span
-    b = term.a * f_min + term.b
-    g = ca.DM(a.T) * x + ca.DM(b.T)
-    if term.kind == "max":
-        return g, None
-    h = ca.DM(term.c1.T) * g
-    if np.any(term.c2):
-        h = h + ca.DM(term.c2.T) * g**2
-    if np.any(term.c3):
-        h = h + ca.DM(term.c3.T) * g**3
-    if divide_by is not None:
-        h = h / ca.repmat(divide_by, h.shape[0], 1)
-    return g, ca.sum1(h)

@@ -253,10 +253,6 @@ class FormulationProblem:
     build_s: float = 0.0
     meta: dict[str, Any] = field(default_factory=dict)
 
-    @property
-    def n_reactions(self) -> int:
-        return sum(len(load.labels) for load in self.loads)
-
     def parameters(self, reference: TrialReference, eps: np.ndarray) -> dict[str, Any]:
         """NLP parameter values: references at every collocation point and the tolerance."""
         t = self.ocp.mesh_times(reference.duration)
