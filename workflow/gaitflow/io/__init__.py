@@ -1,6 +1,6 @@
 """gaitflow.io: readers and writers of gait-lab and OpenSim files, and the Parquet cache.
 
-Everything returned is in SI units (s, m, rad, N, N m) with OpenSim names; see DESIGN.md.
+Everything returned is in SI units (s, m, rad, N, N m) with OpenSim names; see docs/architecture.md.
 ezc3d is imported only when :func:`read_c3d` is called.
 """
 

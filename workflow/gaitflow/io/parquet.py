@@ -1,6 +1,6 @@
 """Parquet cache files with gaitflow metadata (units, sources, config, solver report).
 
-Every stage output is a wide table (DESIGN.md). The Arrow schema carries, under the key
+Every stage output is a wide table (docs/architecture.md). The Arrow schema carries, under the key
 ``b"gaitflow"``, a JSON object ``{"units": {column: unit}, "gaitflow_version": ...,
 **metadata}``, and each field carries ``{"unit": ...}`` so tools that only look at
 field metadata still see the unit. Units are SI strings: ``"s"``, ``"m"``, ``"rad"``,

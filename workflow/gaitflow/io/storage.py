@@ -17,7 +17,7 @@ the label line gives the columns and the rows are counted.
 
 Units: values are returned as written, except that with ``inDegrees=yes`` and a
 ``motion_types`` mapping the rotational coordinate columns are converted to radians
-(SI inside gaitflow, see DESIGN.md).
+(SI inside gaitflow, see docs/architecture.md).
 """
 
 from __future__ import annotations
@@ -110,7 +110,7 @@ class Storage:
 
 
 def canonical_column_name(label: str) -> str:
-    """Map a Moco/OpenSim state path to the gaitflow column name (DESIGN.md names).
+    """Map a Moco/OpenSim state path to the gaitflow column name (docs/architecture.md names).
 
     ``/jointset/<j>/<coord>/value`` -> ``<coord>``;
     ``/jointset/<j>/<coord>/speed`` -> ``<coord>.speed`` (any other ``/jointset/<j>/<c>/<x>``

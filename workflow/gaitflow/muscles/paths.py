@@ -26,7 +26,7 @@ values that conditional and moving path points depend on. It reproduces OpenSim 
   when first measured. ``path_length(..., opensim_cache=True)`` (the default) reproduces this
   for paths with several PathWraps, ``False`` gives the self-consistent length instead.
 
-Checked against OpenSim 4.6 (tests/unit/test_muscle_paths.py): every muscle of the shipped
+Checked against OpenSim 4.6 (tests/unit/muscles/test_paths.py): every muscle of the shipped
 models at random poses agree to <= 1e-14 m, thousands of random cylinder/sphere wraps to
 round-off.
 

@@ -5,7 +5,7 @@ and coordinates from an earlier IK are read in SI units, gap-filled, low-pass fi
 own sampling rate, resampled onto a common uniform time base, and returned with gait events
 and cycles normalised to percent of the gait cycle.
 
-Column names (DESIGN.md): ``time``; markers ``<marker>.x|y|z`` (m, OpenSim ground frame:
+Column names (docs/architecture.md): ``time``; markers ``<marker>.x|y|z`` (m, OpenSim ground frame:
 x forward, y up, z right); ground reactions per foot ``grf_<side>.fx|fy|fz`` (N),
 ``grf_<side>.px|py|pz`` (centre of pressure, m) and ``grf_<side>.mx|my|mz`` (torque about the
 COP, N m), all in ground; EMG ``emg.<channel>`` (normalised, 1); coordinates by their OpenSim
