@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from gaitflow.config import load_yaml, read_subject_sheet, validate_config
-from gaitflow.studies.adaptive_ioc.walking import run_ga, run_ioc
+from gaitflow.studies.adaptive_ioc.stages import run_ga, run_ioc
 
 ROOT = Path(__file__).resolve().parents[2]
 OUT = ROOT / "results/benchmarks/adaptive_ioc_vs_ga.json"
@@ -59,13 +59,14 @@ def main() -> None:
                   "muscles": str(base / "muscles.json"), "parameters": str(base / "muscles.parquet"),
                   "reference": str(ROOT / f"results/adaptive_ioc/{p}/reference.parquet")}
         truth = np.asarray(cfg["studies"]["adaptive_ioc"]["true_weights"][p], dtype=float)
-        runs = {"ioc": lambda: run_ioc("cohort", inputs, subject, settings, settings["ioc"]["initial_weights"],
-                                       args.iterations, truth, eta=eta),
-                "ga": lambda: run_ga("cohort", inputs, subject, settings)}
+        runs = {"ioc": lambda inputs=inputs, subject=subject, truth=truth: run_ioc(
+                    "cohort", inputs, subject, settings, settings["ioc"]["initial_weights"], args.iterations, truth,
+                    eta=eta),
+                "ga": lambda inputs=inputs, subject=subject: run_ga("cohort", inputs, subject, settings)}
         for method in (["ioc", "ga"] if args.method == "both" else [args.method]):
             begin = time.perf_counter()
             out = runs[method]()
-            meta = out.metadata
+            meta = out.solution.metadata
             w = np.asarray(meta["weights"], dtype=float)
             record = {"participant": p, "method": method.upper(), "synthetic": True, "weights": w.tolist(),
                       "true_weights": truth.tolist(),

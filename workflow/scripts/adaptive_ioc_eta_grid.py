@@ -5,10 +5,10 @@ from _common import rule_logging
 
 from gaitflow.io import write_parquet
 from gaitflow.ioc.adaptive import iteration_message
-from gaitflow.studies.adaptive_ioc.walking import iteration_units, run_eta_grid
+from gaitflow.studies.adaptive_ioc.stages import run_eta_grid
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         p = snakemake.params
         grid = p.grid
@@ -18,8 +18,7 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
 
         out = run_eta_grid(dict(snakemake.input), p.subject, p.settings, grid["initial_weights"], grid["true_weights"],
                            grid["etas"], grid["iterations"], progress=progress)
-        out.metadata["stage_version"] = p.stage_version
-        write_parquet(snakemake.output.grid, out.table, units=iteration_units(out.table), metadata=out.metadata)
+        write_parquet(snakemake.output.grid, out.table, units=out.units, metadata=out.metadata)
         log.info("eta grid (%d updates each):\n%s\nchosen eta %g", grid["iterations"], out.table.to_string(),
                  out.metadata["eta"])
 

@@ -4,10 +4,10 @@ the best weights' prediction."""
 from _common import rule_logging
 
 from gaitflow.io import write_parquet
-from gaitflow.studies.adaptive_ioc.walking import iteration_units, run_ga, stage_units
+from gaitflow.studies.adaptive_ioc.stages import run_ga
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         p = snakemake.params
 
@@ -17,12 +17,11 @@ def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
                      row["fitness"], row["status"], row["solves"], row["elapsed_s"])
 
         out = run_ga(p.kind, dict(snakemake.input), p.subject, p.settings, progress=progress)
-        out.metadata["stage_version"] = p.stage_version
-        write_parquet(snakemake.output.log, out.log, units=iteration_units(out.log), metadata=out.metadata)
-        write_parquet(snakemake.output.solution, out.table, units=stage_units(out.table), metadata=out.metadata)
+        for path, part in ((snakemake.output.log, out.log), (snakemake.output.solution, out.solution)):
+            write_parquet(path, part.table, units=part.units, metadata=part.metadata)
+        meta = out.solution.metadata
         log.info("GA %s: weights %s, fitness %.4f, %d solves, %d generations, %.1f s", snakemake.wildcards.subject,
-                 out.metadata["weights"], out.metadata["fitness"], out.metadata["dc_solves"],
-                 out.metadata["generations"], out.metadata["wall_s"])
+                 meta["weights"], meta["fitness"], meta["dc_solves"], meta["generations"], meta["wall_s"])
 
 
 main(snakemake)  # noqa: F821 - injected by Snakemake

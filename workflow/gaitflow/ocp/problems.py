@@ -1,13 +1,16 @@
-"""Reference gait problems on the shipped data: ``track_2d`` (torque-driven tracking of the Moco
-2D walking reference, symmetric half gait cycle).
+"""Gait problem builders on an imported model, each built once with its references and weights as
+NLP parameters, then solved (and re-solved warm) with :meth:`gaitflow.ocp.transcription.OCP.solve`:
 
-Built once (:func:`build_track_2d`) with the reference as node parameters and the weights as NLP
-parameters, then solved (and re-solved warm) with :meth:`gaitflow.ocp.transcription.OCP.solve`.
+- :func:`build_track_2d`: torque-driven tracking of a 2D reference, symmetric half gait cycle;
+- :func:`build_gait_2d`: the muscle-driven 2D half gait cycle, tracking or predictive, with
+  extension points (extra NLP parameters, a replaced or extra cost) for a study's own objective;
+- :func:`build_track_3d`: torque-driven tracking of a full-body trial;
+- :func:`predict_2d_chain`: torque tracking -> muscle tracking -> prediction on the 2D model.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -21,7 +24,8 @@ from gaitflow.ocp.gait import GaitModel, contact_forces, mirror_permutation
 from gaitflow.ocp.transcription import OCP, Solution
 
 __all__ = [
-    "BOUNDS_2D", "Chain2D", "GaitProblem2D", "TrackingProblem", "build_gait_2d", "build_track_2d", "build_track_3d",
+    "BOUNDS_2D", "Chain2D", "CostTerm", "GaitProblem2D", "GaitTerms", "TrackingProblem", "build_gait_2d",
+    "build_track_2d", "build_track_3d",
     "fit_muscle_surrogates", "predict_2d_chain", "reference_on_mesh",
 ]
 
@@ -47,7 +51,8 @@ class TrackingProblem:
 
     def solution_table(self, sol: Solution) -> pd.DataFrame:
         table = sol.table()
-        grf = np.stack([np.array(self.grf(sol.states["q"][:, k], sol.states["qd"][:, k])) for k in range(sol.time.size)])
+        q, qd = sol.states["q"], sol.states["qd"]
+        grf = np.stack([np.array(self.grf(q[:, k], qd[:, k])) for k in range(sol.time.size)])
         for j, foot in enumerate(self.feet):
             for a, axis in enumerate("xyz"):
                 table[f"{foot}.f{axis}"] = grf[:, a, j]
@@ -161,8 +166,51 @@ class GaitProblem2D:
         return TrackingProblem.solution_table(self, sol)  # type: ignore[arg-type]
 
 
-def fit_muscle_surrogates(model: OsimModel, paths, wraps, lower: np.ndarray, upper: np.ndarray,  # noqa: ANN001
-                          *, samples: int = 400, order: int = 4, seed: int = 0):  # noqa: ANN201
+@dataclass(frozen=True)
+class CostTerm:
+    """An extra integral of :func:`build_gait_2d`: ``integrand(terms, x, u)`` with ``terms`` the
+    problem's :class:`GaitTerms`; ``mesh_only`` integrates it by the trapezoid rule on the mesh
+    points (:meth:`OCP.integral`), e.g. for tracking a reference given on the mesh points."""
+
+    integrand: Callable[[GaitTerms, dict, dict], Any]
+    mesh_only: bool = False
+
+
+@dataclass(frozen=True)
+class GaitTerms:
+    """What the cost callables of :func:`build_gait_2d` see: the problem under construction, its
+    symbolic pieces, and the NLP parameters ``parameters`` declared by its ``extra_parameters``."""
+
+    ocp: OCP
+    gait: GaitModel
+    model: OsimModel
+    coordinates: list[str]
+    muscles: list[str]
+    torques: list[str]
+    final_time: float
+    speed: Any  # the predict mode's average-speed parameter (m/s); None in mode "track"
+    parameters: Mapping[str, Any]
+    passive: tuple[str, ...]  # coordinates with a passive joint torque
+    passive_torques: Callable[[dict], list[Any]]  # x -> their torques (N m), in the order of ``passive``
+
+    @property
+    def distance(self) -> Any:
+        """d = speed T, the predict mode's walked distance (m)."""
+        if self.speed is None:
+            raise ValueError("the distance speed * T needs mode 'predict' (the average-speed parameter)")
+        return self.speed * self.final_time
+
+    def effort(self, x: dict, u: dict) -> Any:
+        """10 mean(e^3) + 1e-2 |torque controls|^2: the predict mode's integrand (times d)."""
+        return 10 * ca.sum1(u["e"] ** 3) / len(self.muscles) + 1e-2 * ca.sumsqr(u["torque"])
+
+    def tracking_error(self, x: dict, q_ref: Any, grf_ref: Any) -> tuple[Any, Any]:
+        """(|q - q_ref|^2, |(GRF - GRF_ref)/BW|^2), GRF = (left xyz, right xyz) of the contacts (N)."""
+        return _tracking_error(self.gait, x, q_ref, grf_ref)
+
+
+def fit_muscle_surrogates(model: OsimModel, paths, wraps, lower: np.ndarray, upper: np.ndarray,
+                          *, samples: int = 400, order: int = 4, seed: int = 0):
     """Length polynomials of every muscle over the box [lower, upper] of the coordinates."""
     from gaitflow.muscles.geometry import fit_surrogates
 
@@ -173,13 +221,15 @@ def fit_muscle_surrogates(model: OsimModel, paths, wraps, lower: np.ndarray, upp
     return fit_surrogates(model, paths, wraps, frame, order=order, samples=0, margin=0.0)
 
 
-def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], muscles, surrogates,  # noqa: ANN001
+def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], muscles, surrogates,
                   *, mode: str = "track", n_intervals: int = 25, scheme: str = "hermite-simpson",
                   final_time: float = 0.47008941, lumbar_optimal_torque: float = 150.0,
                   reserve_optimal_torque: float = 10.0, bounds: Mapping[str, tuple[float, float]] | None = None,
-                  ipopt: Mapping[str, Any] | None = None, terms=None,  # noqa: ANN001
-                  tendon: str = "rigid", passive: Mapping[str, Any] | None = None,
-                  passive_norm: float | None = None) -> GaitProblem2D:
+                  ipopt: Mapping[str, Any] | None = None, tendon: str = "rigid",
+                  passive: Mapping[str, Any] | None = None,
+                  extra_parameters: Callable[[OCP], Mapping[str, Any]] | None = None,
+                  cost: Callable[[GaitTerms, dict, dict], Any] | None = None,
+                  extra_cost: Sequence[CostTerm | Callable[[GaitTerms, dict, dict], Any]] = ()) -> GaitProblem2D:
     """Muscle-driven 2D half gait cycle with symmetry (positions, speeds and activations mirrored
     between start and end except pelvis_tx), implicit skeletal dynamics with zero pelvis residuals,
     DeGroote-Fregly muscles on polynomial length surrogates, a lumbar torque actuator and small
@@ -192,33 +242,31 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     mode "track": min w_q int |q - q_ref|^2 + w_grf int |(GRF - GRF_ref)/BW|^2
                       + w_e int mean(e^2) + w_r int |reserve controls|^2;
     mode "predict": min (1/d) int (10 mean(e^3) + 1e-2 |torque controls|^2) with the average
-                      speed parameter ``speed`` (d = pelvis_tx(T) - pelvis_tx(0) = speed T);
-    mode "ioc" (the adaptive-IOC study, one build for its three problems): the predict mode's cost
-                      times the parameter ``s_inner``, plus sum_i w_i terms_i(gait, x, u) (the NLP
-                      parameters w1..wK, ``terms`` a callable returning K integrands), plus tracking
-                      w_k |q - q_ref|^2 (deg, cm) + w_f |GRF - GRF_ref|^2 (N) + w_u (|e|^2 + |torque controls|^2),
-                      all divided by d, with the predict mode's average-speed constraint.
+                      speed parameter ``speed`` (d = pelvis_tx(T) - pelvis_tx(0) = speed T).
+
+    Extension points (for a study's own objective on this problem):
+    ``extra_parameters(ocp) -> {name: symbol}`` declares further NLP parameters (``ocp.parameter``,
+    ``ocp.node_parameter``) after the mode's own; ``cost(terms, x, u)`` replaces the mode's
+    integrand; every ``extra_cost`` item (a :class:`CostTerm`, or a callable ``(terms, x, u)``
+    integrated by the scheme's quadrature) adds an integral. ``terms`` is the problem's
+    :class:`GaitTerms` (gait model, the declared parameters, the effort and tracking-error pieces).
+
     passive: coordinate -> callable (q, qd) -> generalised force (N m), e.g. the double-exponential
-    limit torques of :mod:`gaitflow.model.passive`, added to the joint torques; in modes "predict"
-    and "ioc" the fixed cost then also has 1e-2 sum_j (tau_j / passive_norm)^2 (the study's passive
-    torque term, passive_norm = m g l_leg).
+    limit torques of :mod:`gaitflow.model.passive`, added to the joint torques (the dynamics only;
+    a cost on them is the caller's, through ``GaitTerms.passive_torques``).
     """
     from gaitflow.muscles.degroote import compliant_tendon_force, rigid_tendon_force
 
     if tendon not in ("rigid", "compliant"):
         raise ValueError(f"tendon must be 'rigid' or 'compliant', got {tendon!r}")
     compliant = tendon == "compliant"
-    if mode not in ("track", "predict", "ioc"):
-        raise ValueError(f"mode must be 'track', 'predict' or 'ioc', got {mode!r}")
-    if (mode == "ioc") != (terms is not None):
-        raise ValueError("mode 'ioc' needs the cost terms callable ``terms`` (and only it takes one)")
+    if mode not in ("track", "predict"):
+        raise ValueError(f"mode must be 'track' or 'predict', got {mode!r}")
     names = list(model.independent)
     passive = dict(passive or {})
     unknown = sorted(set(passive) - set(names))
     if unknown:
         raise ValueError(f"passive torques on coordinates {unknown} that the model does not have ({names})")
-    if passive and not passive_norm:
-        raise ValueError("passive torques need passive_norm (m g l_leg, N m) for their cost term")
     leg = [c for c in names if not c.startswith("pelvis") and c != "lumbar"]
     torques = ["lumbar", *leg] if "lumbar" in names else leg
     optimal = np.array([lumbar_optimal_torque if c == "lumbar" else reserve_optimal_torque for c in torques])
@@ -285,58 +333,31 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
             extra[coord_index[c]] = extra[coord_index[c]] + value
         return tau + ca.vertcat(*extra)
 
-    def fixed_cost(x: dict, u: dict) -> Any:
-        """10 mean(e^3) + 1e-2 |torque controls|^2 (+ 1e-2 sum (tau_passive / (m g l))^2)."""
-        cost = 10 * ca.sum1(u["e"] ** 3) / nm + 1e-2 * ca.sumsqr(u["torque"])
-        if passive:
-            cost = cost + 1e-2 * ca.sumsqr(ca.vertcat(*passive_torques(x)) / passive_norm)
-        return cost
-
     ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(x, u))[0] / weight, 0.0, 0.0,
                         name="dynamics")
     if compliant:
         ocp.path_constraint(lambda x, u, t: muscle_forces(x, u)[2], 0.0, 0.0, name="tendon_equilibrium")
+    speed = ocp.parameter("speed") if mode == "predict" else None
     if mode == "track":
         q_ref = ocp.node_parameter("q_ref", nq)
         grf_ref = ocp.node_parameter("grf_ref", 6)
         w_q, w_grf, w_e, w_r = (ocp.parameter(n) for n in ("w_q", "w_grf", "w_effort", "w_reserve"))
 
-        def cost(x: dict, u: dict, t: Any) -> Any:
-            q_err, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
+        def mode_cost(terms: GaitTerms, x: dict, u: dict) -> Any:
+            q_err, grf_err = terms.tracking_error(x, q_ref, grf_ref)
             return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["e"]) / nm + w_r * ca.sumsqr(u["torque"])
-
-        ocp.integral(cost)
-    elif mode == "predict":
-        speed = ocp.parameter("speed")
-        ocp.integral(lambda x, u, t: fixed_cost(x, u) / (speed * final_time))
     else:
-        speed = ocp.parameter("speed")
-        s_inner = ocp.parameter("s_inner")
-        w_k, w_f, w_u = (ocp.parameter(n) for n in ("w_k", "w_f", "w_u"))
-        q_ref = ocp.node_parameter("q_ref", nq)
-        grf_ref = ocp.node_parameter("grf_ref", 6)
-        n_terms = len(terms(gait, {"q": ca.SX.sym("q", nq), "qd": ca.SX.sym("qd", nq)},
-                            {"qdd": ca.SX.sym("qdd", nq), "e": ca.SX.sym("e", nm), "torque": ca.SX.sym("t", nt)}))
-        w_terms = [ocp.parameter(f"w{i + 1}") for i in range(n_terms)]
-        # kinematics tracked in deg (rotations) and cm (translations), GRF in N: the units in which
-        # the study's w_k = 0.01 and w_f = 0.005 balance against the effort |u|^2
-        q_scale = ca.DM([100.0 if model.coordinates[c].motion_type == "translational" else 180.0 / np.pi for c in names])
+        def mode_cost(terms: GaitTerms, x: dict, u: dict) -> Any:
+            return terms.effort(x, u) / (speed * final_time)
 
-        def ioc_cost(x: dict, u: dict, t: Any) -> Any:
-            inner = fixed_cost(x, u)
-            weighted = sum((w * term for w, term in zip(w_terms, terms(gait, x, u), strict=True)), ca.SX(0))
-            effort = ca.sumsqr(u["e"]) + ca.sumsqr(u["torque"])
-            return (s_inner * inner + weighted + w_u * effort) / (speed * final_time)
-
-        def tracking_cost(x: dict, u: dict, t: Any) -> Any:
-            _, grf_err = _tracking_error(gait, x, q_ref, grf_ref)
-            q_err = ca.sumsqr((x["q"] - q_ref) * q_scale)
-            return (w_k * q_err + w_f * grf_err * weight ** 2) / (speed * final_time)
-
-        ocp.integral(ioc_cost)
-        # the reference is given on the mesh points: track it there (trapezoid), so that a solution
-        # of this NLP used as a reference is tracked exactly (zero tracking cost)
-        ocp.integral(tracking_cost, mesh_only=True)
+    declared = dict(extra_parameters(ocp)) if extra_parameters is not None else {}
+    terms = GaitTerms(ocp, gait, model, names, list(muscles.names), torques, final_time, speed, declared,
+                      tuple(passive), passive_torques)
+    integrand = cost or mode_cost
+    ocp.integral(lambda x, u, t: integrand(terms, x, u))
+    for item in extra_cost:
+        term = item if isinstance(item, CostTerm) else CostTerm(item)
+        ocp.integral(lambda x, u, t, fn=term.integrand: fn(terms, x, u), mesh_only=term.mesh_only)
     perm, sign = mirror_permutation(names)
     mperm, _ = mirror_permutation(list(muscles.names))
     keep = [i for i, c in enumerate(names) if c not in _TRANSLATING]
@@ -352,7 +373,7 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
         return ca.vertcat(q_end, qd_end, a_end, x0["q"][tx])
 
     ocp.endpoint_constraint(symmetry, 0.0, 0.0, name="symmetry")
-    if mode in ("predict", "ioc"):
+    if mode == "predict":
         ocp.endpoint_constraint(lambda x0, x1, tf: (x1["q"][tx] - x0["q"][tx]) / tf - speed, 0.0, 0.0, name="speed")
     ocp.build(ipopt=ipopt)
     grf_fn, feet = contact_forces(gait)
@@ -405,7 +426,8 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     return TrackingProblem(ocp, gait, names, actuated, grf_fn, feet)
 
 
-#: The adaptive-IOC study's bounds for the 2D model (rad; m).
+#: Coordinate bounds of the 2D model for walking (rad; m): hip, knee, ankle and pelvis within a
+#: walking range (narrower than the model's ranges, and valid ranges for the length surrogates).
 BOUNDS_2D = {
     "hip_flexion_l": tuple(np.radians((-15, 60))), "hip_flexion_r": tuple(np.radians((-15, 60))),
     "knee_angle_l": tuple(np.radians((-70, 5))), "knee_angle_r": tuple(np.radians((-70, 5))),
@@ -429,7 +451,7 @@ class Chain2D:
     timings: dict[str, float]
 
 
-def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_intervals: int = 14,  # noqa: ANN001
+def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_intervals: int = 14,
                      bounds: Mapping[str, tuple[float, float]] = BOUNDS_2D) -> Chain2D:
     """Torque-driven tracking -> muscle-driven tracking (warm from it) -> predictive half cycle at
     the reference's average speed and duration (warm from the muscle tracking)."""

@@ -13,11 +13,11 @@ import pinocchio as pin
 import pytest
 
 from gaitflow.io import ground_reactions, read_external_loads, read_storage
-from gaitflow.studies.adaptive_ioc.walking import GRAVITY, WalkingTask, signal_errors, walking_terms
 from gaitflow.model.osim import read_osim
 from gaitflow.ocp.contact import half_space_plane, read_smooth_contacts, sphere_half_space_force
 from gaitflow.ocp.gait import GaitModel
 from gaitflow.ocp.problems import reference_on_mesh
+from gaitflow.studies.adaptive_ioc.walking import GRAVITY, WalkingTask, signal_errors, walking_terms
 
 DATA = Path(__file__).resolve().parents[4] / "data/opensim_moco_2d_walking"
 LEG = 0.87
@@ -38,7 +38,7 @@ def setup():
     return model, contacts, ref, fn
 
 
-def _hand_terms(model, contacts, q, qd, eps=1e-6):  # noqa: ANN001, ANN202
+def _hand_terms(model, contacts, q, qd, eps=1e-6):
     pm = model.pin_model
     data = pm.createData()
     qp, vp, _ = model.q_pin_motion(q, qd, np.zeros_like(q))
@@ -124,7 +124,8 @@ def test_tracking_terms_are_in_degrees_centimetres_and_newtons() -> None:
     in N, divided by the distance d. The objective is quadratic in the reference, so for a constant
     offset delta of one reference signal f(+delta) + f(-delta) - 2 f(0) = 2 w s^2 delta^2 T / d
     exactly (cross terms cancel; the quadrature integrates a constant to T), whatever the motion."""
-    from gaitflow.studies.adaptive_ioc.walking import build_walking_ioc, load_participant
+    from gaitflow.studies.adaptive_ioc.participants import load_participant
+    from gaitflow.studies.adaptive_ioc.walking import build_walking_ioc
 
     task = WalkingTask(62.0, LEG, 1.2, 0.5)
     part = load_participant(DATA / "2D_gait.osim", task, surrogate_samples=60, surrogate_order=2)

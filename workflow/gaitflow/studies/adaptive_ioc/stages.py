@@ -1,0 +1,306 @@
+"""Stage functions of the adaptive-IOC study (the rules' scripts call these, one each):
+
+- :func:`run_reference`: a participant's reference gait (synthetic: predicted with the true
+  weights; measured: the data on the mesh) -> reference.parquet;
+- :func:`run_eta_grid`: the IOC step size by grid search on the synthetic known-weight problem;
+- :func:`run_ioc`: the adaptive-reference IOC of one participant and initialisation -> iteration
+  log and final prediction;
+- :func:`run_ga`: the GA baseline of one participant -> evaluation log and best prediction.
+
+Every output is a :class:`gaitflow.stages.StageOutput` whose metadata :func:`gaitflow.stages.stage_metadata`
+stamps (stage ``adaptive_ioc``, its version, the job's config slice; ``step`` names the rule's step).
+:func:`prepare_ioc` builds what the IOC and the GA start from.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from gaitflow.ocp.transcription import Solution
+from gaitflow.stages import StageOutput, stage_metadata
+from gaitflow.studies.adaptive_ioc.participants import (
+    Participant,
+    load_participant,
+    passive_joint_torques,
+    standing_height,
+)
+from gaitflow.studies.adaptive_ioc.references import (
+    read_reference_table,
+    reference_gait,
+    reference_signals,
+    reference_table,
+)
+from gaitflow.studies.adaptive_ioc.walking import (
+    WalkingInner,
+    WalkingIOC,
+    WalkingTask,
+    build_walking_ioc,
+    signal_errors,
+)
+from gaitflow.units import gait_2d_units, iteration_units
+
+__all__ = ["STAGE", "LogAndSolution", "PreparedIOC", "prepare_ioc", "run_eta_grid", "run_ga", "run_ioc",
+           "run_reference", "stage_participant"]
+
+#: The stage (of :data:`gaitflow.stages.STAGE_VERSIONS`) of every output of this study.
+STAGE = "adaptive_ioc"
+
+
+class LogAndSolution(NamedTuple):
+    """The two outputs of an IOC or GA job: the iteration (evaluation) log and the final prediction."""
+
+    log: StageOutput
+    solution: StageOutput
+
+
+def stage_participant(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any],
+                      settings: Mapping[str, Any]) -> tuple[Participant, WalkingIOC]:
+    """Participant and built IOC problem of a job. ``kind``: ``synthetic`` (known weights, the
+    study's 1.2 m/s, 1 Hz task), ``cohort`` (sheet speed and stride time) or ``measured`` (the
+    generic model and the measured half cycle's own speed and duration)."""
+    from gaitflow.io import read_storage
+    from gaitflow.model.osim import read_osim
+
+    if kind == "measured":
+        coords = read_storage(inputs["coordinates"]).data
+        duration = float(coords["time"].iloc[-1] - coords["time"].iloc[0])
+        speed = float((coords["pelvis_tx"].iloc[-1] - coords["pelvis_tx"].iloc[0]) / duration)
+        generic = read_osim(inputs["generic"])
+        leg = float(subject.get("leg_length_m") or standing_height(generic))
+        task = WalkingTask(generic.total_mass, leg, speed, duration)
+        participant = load_participant(inputs["generic"], task, surrogate_samples=settings["surrogates"]["samples"],
+                                       surrogate_order=settings["surrogates"]["order"])
+    else:
+        if kind == "synthetic":
+            speed = float(settings["synthetic"]["speed_m_s"])
+            half = 0.5 / float(settings["synthetic"]["stride_frequency_hz"])
+        else:
+            speed, half = float(subject["walking_speed_m_s"]), float(subject["stride_time_s"]) / 2
+        task = WalkingTask(float(subject["body_mass_kg"]), float(subject["leg_length_m"]), speed, half)
+        participant = load_participant(inputs["generic"], task, model_json=inputs["model"],
+                                       muscles_json=inputs["muscles"], muscles_parquet=inputs["parameters"],
+                                       surrogate_samples=settings["surrogates"]["samples"],
+                                       surrogate_order=settings["surrogates"]["order"])
+    ioc = build_walking_ioc(participant.model, participant.contacts, participant.muscles, participant.surrogates,
+                            task, n_intervals=int(settings["n_intervals"]), w_k=float(settings["tracking"]["w_k"]),
+                            w_f=float(settings["tracking"]["w_f"]),
+                            ipopt={"ipopt.max_iter": int(settings.get("max_iter", 1000))},
+                            passive=passive_joint_torques(inputs.get("passive"), settings.get("passive_torques")))
+    return participant, ioc
+
+
+def _task_metadata(task: WalkingTask) -> dict[str, float]:
+    return {"mass_kg": task.mass, "leg_length_m": task.leg_length, "speed_m_s": task.speed,
+            "half_cycle_s": task.final_time}
+
+
+def run_reference(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+                  true_weights: Sequence[float] | None) -> StageOutput:
+    """The participant's reference gait (synthetic: predicted with ``true_weights``; measured: the data)."""
+    from gaitflow.io import ground_reactions, read_external_loads, read_storage
+    from gaitflow.model.osim import read_osim
+
+    begin = time.perf_counter()
+    participant, ioc = stage_participant(kind, inputs, subject, settings)
+    build_s = time.perf_counter() - begin
+    coords = read_storage(inputs["coordinates"]).data
+    grf = ground_reactions(read_external_loads(inputs["loads"]), read_storage(inputs["grf"]))
+    generic = read_osim(inputs["generic"])
+    gait = reference_gait(participant, ioc, coords, grf, true_weights=None if kind == "measured" else true_weights,
+                          generic_mass=generic.total_mass, generic_height=standing_height(generic))
+    table = reference_table(ioc.problem, gait)
+    last = list(gait.reports)[-1]
+    meta = stage_metadata(
+        STAGE, settings, step="reference", kind=kind, source=gait.source, synthetic=kind != "measured",
+        true_weights=None if true_weights is None else list(map(float, true_weights)),
+        task=_task_metadata(participant.task), solver=gait.reports[last], reports=gait.reports,
+        timings={**gait.timings, "setup_s": build_s, "total_s": time.perf_counter() - begin},
+        surrogate_fit_max_length_rms_m=float(participant.surrogate_fit["length_rms_m"].max()))
+    return StageOutput(table, gait_2d_units(table), meta)
+
+
+def _preprocess(ioc: WalkingIOC, table: pd.DataFrame) -> tuple[dict[str, np.ndarray], Solution, dict[str, Any]]:
+    """The reference of a reference table made consistent by the tracking solve J_t (cold from the
+    table's solution, retried from its own result if needed): the tracking solution's q and GRF,
+    which the adaptive-reference problem then tracks, and the solution itself."""
+    raw, guess = read_reference_table(ioc.problem, table)
+    sol, solves = ioc.solve("track", reference=raw, guess=guess), 1
+    if not sol.report.success:
+        sol, solves = ioc.solve("track", reference=raw, guess={**sol.states, **sol.controls}), 2
+    report = {**sol.report.as_dict(), "solves": solves}
+    consistent = ioc.reference(sol)
+    err = {k: np.sqrt(np.mean((v - raw[k]) ** 2, axis=1)) for k, v in consistent.items()}
+    report["rms_to_raw"] = {"q_max": float(err["q"].max()), "grf_max_n": float(err["grf"].max())}
+    return consistent, sol, report
+
+
+@dataclass
+class PreparedIOC:
+    """What the IOC and the GA of one participant start from: the built problem, the (consistent)
+    reference, the prediction at the initial weights and the adaptive reference there."""
+
+    ioc: WalkingIOC
+    reference: dict[str, np.ndarray]
+    synthetic: bool
+    prediction: Solution  # J_inner(w0)
+    adaptive: Solution | None  # J^_t(w0) (IOC only)
+    preprocessing: dict[str, Any]
+    solves: int  # inner solves of the preparation
+    setup_s: float
+    task: dict[str, Any] | None
+
+
+def _first_solve(ioc: WalkingIOC, mode: str, weights: np.ndarray, reference: Mapping[str, np.ndarray],
+                 warm: Solution | None, guess: Mapping[str, np.ndarray]) -> tuple[Solution, int]:
+    """Warm from ``warm`` if given (else cold from ``guess``); a failure is retried cold from the
+    failed solve's own trajectories. Returns the solution and the number of solves."""
+    ref = None if mode == "predict" else reference
+    sol = ioc.solve(mode, weights, reference=ref, warm_start=warm) if warm is not None else \
+        ioc.solve(mode, weights, reference=ref, guess=guess)
+    if sol.report.success:
+        return sol, 1
+    return ioc.solve(mode, weights, reference=ref, guess={**sol.states, **sol.controls}), 2
+
+
+def prepare_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+                initial_weights: Sequence[float], *, adaptive: bool = True) -> PreparedIOC:
+    """Build the participant's problem and its starting solutions.
+
+    A measured reference is made dynamically consistent by the tracking solve J_t first. A
+    synthetic reference (``kind`` synthetic or cohort) is a solution of this very NLP (the
+    prediction J_inner(w_true) on the same model and mesh), consistent by construction: it is used
+    as it is, because J_t's effort term would move it off the optimum of J_inner(w_true) and bias
+    the identified weights (see the study's documentation)."""
+    from gaitflow.io import read_parquet
+
+    begin = time.perf_counter()
+    _, ioc = stage_participant(kind, inputs, subject, settings)
+    ref_table, ref_meta = read_parquet(inputs["reference"])
+    setup_s = time.perf_counter() - begin
+    w0 = np.asarray(initial_weights, dtype=float)
+    solves = 0
+    if kind == "measured":
+        reference, start, report = _preprocess(ioc, ref_table)
+        solves += report["solves"]
+        guess, warm = {**start.states, **start.controls}, start
+    else:
+        reference, guess = read_reference_table(ioc.problem, ref_table)
+        report = {"status": "skipped",
+                  "reason": "synthetic reference: a solution of this NLP (consistent by construction)"}
+        warm = None
+    prediction, n = _first_solve(ioc, "predict", w0, reference, warm, guess)
+    solves += n
+    first_adaptive = None
+    if adaptive:
+        first_adaptive, n = _first_solve(ioc, "adaptive", w0, reference, warm, guess)
+        solves += n
+    return PreparedIOC(ioc, reference, bool(ref_meta.get("synthetic", True)), prediction, first_adaptive, report,
+                       solves, setup_s, ref_meta.get("task"))
+
+
+def _solution_metadata(ioc: WalkingIOC, sol: Solution, reference: Mapping[str, np.ndarray],
+                       weights: np.ndarray) -> dict[str, Any]:
+    """Weights, signal errors against the reference, solver report and cost vector of a prediction."""
+    errors = signal_errors(ioc.signals(sol), reference_signals(reference, ioc.problem, ioc.task.mass))
+    return {"weights": [float(v) for v in weights], "errors": errors, "solver": sol.report.as_dict(),
+            "cost_vector": [float(v) for v in ioc.cost_vector(sol, weights)]}
+
+
+def _log_and_solution(log: pd.DataFrame, ioc: WalkingIOC, sol: Solution, meta: dict[str, Any]) -> LogAndSolution:
+    """The two outputs of a job, with the same metadata."""
+    table = ioc.problem.solution_table(sol)
+    return LogAndSolution(StageOutput(log, iteration_units(log), meta), StageOutput(table, gait_2d_units(table), meta))
+
+
+def _ioc_options(cfg: Mapping[str, Any]) -> dict[str, Any]:
+    """The update-rule options of the config's ``ioc`` section (the step size ``eta`` apart)."""
+    return {"momentum": float(cfg["momentum"]), "clip": cfg["clip"],
+            "lower_fraction": float(cfg["lower_fraction"]), "patience": int(cfg["patience"]),
+            "max_failures": int(cfg["max_failures"])}
+
+
+def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+            initial_weights: Sequence[float], max_iterations: int, true_weights: Sequence[float] | None = None,
+            progress: Callable[[dict[str, Any]], None] | None = None, eta: float | None = None) -> LogAndSolution:
+    """Adaptive-reference IOC of one participant (and initialisation): iteration log + final
+    prediction. ``eta``: the step size (default: the config's ``ioc.eta`` when it is a number)."""
+    from gaitflow.ioc.adaptive import run_adaptive_ioc
+
+    begin = time.perf_counter()
+    cfg = settings["ioc"]
+    eta = float(cfg["eta"] if eta is None else eta)
+    prep = prepare_ioc(kind, inputs, subject, settings, initial_weights)
+    ioc, reference = prep.ioc, prep.reference
+    w0 = np.asarray(initial_weights, dtype=float)
+    result = run_adaptive_ioc(WalkingInner(ioc, reference), w0, prep.prediction, prep.adaptive,
+                              max_iterations=int(max_iterations), tolerance=float(cfg["tolerance"]),
+                              true_weights=true_weights, progress=progress, eta=eta, **_ioc_options(cfg))
+    ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
+    before = prep.prediction
+    meta = stage_metadata(
+        STAGE, settings, step="ioc", kind=kind, synthetic=prep.synthetic, initial_weights=[float(v) for v in w0],
+        ioc_status=result.status, eta=eta,
+        true_weights=None if true_weights is None else [float(v) for v in true_weights],
+        preprocessing=prep.preprocessing, dc_solves=result.solves + prep.solves, ioc_wall_s=result.wall_time_s,
+        setup_s=prep.setup_s,
+        errors_before=signal_errors(ioc.signals(before), ref_signals) if before.report.success else None,
+        task=prep.task, **_solution_metadata(ioc, result.prediction, reference, result.weights))
+    meta["wall_s"] = time.perf_counter() - begin
+    meta["solves_per_s"] = meta["dc_solves"] / meta["wall_s"]
+    return _log_and_solution(result.log, ioc, result.prediction, meta)
+
+
+def run_eta_grid(inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+                 initial_weights: Sequence[float], true_weights: Sequence[float], etas: Sequence[float],
+                 iterations: int, progress: Callable[[dict[str, Any]], None] | None = None) -> StageOutput:
+    """The step size by grid search on the synthetic known-weight problem: ``iterations`` updates
+    per eta from ``initial_weights``; the table (best first) and the chosen eta in the metadata."""
+    from gaitflow.ioc.adaptive import eta_grid_search
+
+    begin = time.perf_counter()
+    cfg = settings["ioc"]
+    prep = prepare_ioc("synthetic", inputs, subject, settings, initial_weights)
+    grid = eta_grid_search(WalkingInner(prep.ioc, prep.reference), initial_weights, prep.prediction, prep.adaptive,
+                           true_weights, etas, iterations=int(iterations), tolerance=0.0, progress=progress,
+                           **_ioc_options(cfg))
+    ok = grid[grid["status"] != "inner_failed"]
+    chosen = float((ok if len(ok) else grid)["eta"].iloc[0])
+    meta = stage_metadata(
+        STAGE, settings, step="eta_grid", synthetic=True, eta=chosen, iterations=int(iterations),
+        initial_weights=[float(v) for v in initial_weights], true_weights=[float(v) for v in true_weights],
+        dc_solves=int(grid["solves"].sum()) + prep.solves, wall_s=time.perf_counter() - begin)
+    return StageOutput(grid, iteration_units(grid), meta)
+
+
+def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
+           progress: Callable[[dict[str, Any]], None] | None = None) -> LogAndSolution:
+    """The GA baseline of one participant: evaluation log + the best weights' prediction."""
+    from gaitflow.ioc.genetic import gait_fitness, run_genetic
+
+    begin = time.perf_counter()
+    prep = prepare_ioc(kind, inputs, subject, settings, settings["ioc"]["initial_weights"], adaptive=False)
+    ioc, reference, base = prep.ioc, prep.reference, prep.prediction
+    inner = WalkingInner(ioc, reference)
+    ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
+    fitness = gait_fitness(lambda w, warm: inner.predict(w, base, warm),
+                           lambda sol: signal_errors(ioc.signals(sol), ref_signals))
+    cfg = settings["ga"]
+    result = run_genetic(fitness, population=int(cfg["population"]), generations=cfg["generations"],
+                         lower=float(cfg["lower"]), upper=float(cfg["upper"]), seed=int(cfg["seed"]),
+                         ftol=float(cfg["ftol"]), period=int(cfg["period"]),
+                         max_generations=int(cfg["max_generations"]), progress=progress)
+    best = result.best_solution if result.best_solution is not None else base
+    meta = stage_metadata(
+        STAGE, settings, step="ga", kind=kind, synthetic=prep.synthetic, preprocessing=prep.preprocessing,
+        dc_solves=result.solves + prep.solves, ga_wall_s=result.wall_time_s, generations=result.generations,
+        setup_s=prep.setup_s, task=prep.task, **_solution_metadata(ioc, best, reference, result.weights),
+        fitness=result.fitness)
+    meta["wall_s"] = time.perf_counter() - begin
+    meta["solves_per_s"] = meta["dc_solves"] / meta["wall_s"]
+    return _log_and_solution(result.log, ioc, best, meta)
