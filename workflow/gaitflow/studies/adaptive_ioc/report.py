@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from gaitflow.io.tables import write_markdown_table
 from gaitflow.studies.adaptive_ioc.walking import GRAVITY, SIGNALS
 
 __all__ = ["comparison_table", "correlation_table", "summary_table", "synthetic_weights", "write_report"]
@@ -78,7 +79,8 @@ def _row(participant: str, method: str, data: str, meta: Mapping[str, Any]) -> d
 
 
 def comparison_table(cohort_ioc: Sequence[str | Path], cohort_ga: Sequence[str | Path],
-                     measured: Sequence[str | Path] = (), true_weights: Mapping[str, Sequence[float]] | None = None) -> pd.DataFrame:
+                     measured: Sequence[str | Path] = (),
+                     true_weights: Mapping[str, Sequence[float]] | None = None) -> pd.DataFrame:
     """Per participant and method: weights, RMSEs, Pearson r, DC solves and wall time."""
     rows = []
     ga = {_participant(p): p for p in cohort_ga}
@@ -147,17 +149,11 @@ def correlation_table(comparison: pd.DataFrame, anthropometrics: Mapping[str, Ma
     return out.reset_index()
 
 
-def _markdown(table: pd.DataFrame, title: str) -> str:
-    cols = list(table.columns)
-
-    def fmt(v: Any) -> str:
-        if isinstance(v, float):
-            return "" if math.isnan(v) else f"{v:.4g}"
-        return str(v)
-
-    lines = [f"# {title}", "", "| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(fmt(v) for v in row) + " |" for row in table.itertuples(index=False)]
-    return "\n".join(lines) + "\n"
+def _cell(v: Any) -> str:
+    """A Markdown cell: floats to 4 significant digits (NaN empty), anything else as text."""
+    if isinstance(v, float):
+        return "" if math.isnan(v) else f"{v:.4g}"
+    return str(v)
 
 
 def _figures(out: Path, weights: pd.DataFrame, comparison: pd.DataFrame, solutions: Mapping[str, Mapping[str, str]],
@@ -271,7 +267,7 @@ def write_report(*, synthetic: Sequence[str | Path], cohort_ioc: Sequence[str | 
     tables["table_eta_grid"] = (grid, title)
     for name, (table, title) in tables.items():
         table.to_csv(out / f"{name}.csv", index=False)
-        (out / f"{name}.md").write_text(_markdown(table, title))
+        write_markdown_table(out / f"{name}.md", table, _cell, header=f"# {title}\n\n")
         written += [out / f"{name}.csv", out / f"{name}.md"]
     solutions: dict[str, dict[str, str]] = {}
     references: dict[str, str] = {}
