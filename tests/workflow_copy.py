@@ -11,8 +11,11 @@ import re
 import shutil
 import subprocess
 import sys
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -47,7 +50,8 @@ class Workflow:
                str(self.root / "Snakefile"), "--cores", "2", *args]
         proc = subprocess.run(cmd, cwd=self.root, env=env, capture_output=True, text=True, timeout=900)
         if check and proc.returncode != 0:
-            raise AssertionError(f"snakemake {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
+            raise AssertionError(
+                f"snakemake {' '.join(args)} failed ({proc.returncode}):\n{proc.stdout}\n{proc.stderr}")
         return proc
 
     def scheduled(self, *targets: str) -> list[tuple[str, dict[str, str]]]:
@@ -80,3 +84,73 @@ def copy_workflow(dest: Path) -> Workflow:
     for name in ("rules", "workflow", "config", "profiles", "data"):
         shutil.copytree(ROOT / name, dest / name, ignore=ignore)
     return Workflow(dest)
+
+
+# ---- study-level caching: a stubbed run of the default target --------------------------------------
+
+#: A stubbed run: every rule's ``script:`` becomes ``shell: "touch {output}"`` in the copy, so a run of
+#: the whole default target computes nothing and takes seconds, while Snakemake still records each
+#: job's params and inputs exactly as in a real run (rule code is recorded too, and stays the stub).
+STUB_SCRIPT = re.compile(r'script:\n(\s+)"\.\./workflow/scripts/\w+\.py"')
+
+_STUBBED_RUNS: dict[str, Path] = {}
+
+
+def stub_scripts(wf: Workflow) -> None:
+    """Replace every rule's script of the copy by ``touch {output}``."""
+    for rules in sorted((wf.root / "rules").glob("*.smk")):
+        text = rules.read_text()
+        rules.write_text(STUB_SCRIPT.sub(lambda m: f'shell:\n{m.group(1)}"touch {{output}}"', text))
+    assert not any("script:" in f.read_text() for f in (wf.root / "rules").glob("*.smk"))
+
+
+def stubbed_run(base: Path) -> Path:
+    """A copy of the workflow (shipped sheet and config) whose default target has run with stub
+    scripts; made once per test process under ``base`` and reused (copy it before editing)."""
+    if "all" not in _STUBBED_RUNS:
+        base.mkdir(parents=True, exist_ok=True)
+        wf = copy_workflow(base)
+        stub_scripts(wf)
+        wf.snakemake()
+        _STUBBED_RUNS["all"] = wf.root
+    return _STUBBED_RUNS["all"]
+
+
+def copy_run(finished: Path, dest: Path) -> Workflow:
+    """A copy of a finished run (outputs, logs and Snakemake's metadata) to edit and dry-run."""
+    shutil.copytree(finished, dest, symlinks=True, copy_function=shutil.copy2)
+    return Workflow(dest)
+
+
+def edit_config(wf: Workflow, edit: Callable[[dict], object]) -> None:
+    """Apply ``edit`` to the copy's config/config.yaml (read and written as YAML)."""
+
+    path = wf.root / "config/config.yaml"
+    config = yaml.safe_load(path.read_text())
+    edit(config)
+    path.write_text(yaml.safe_dump(config))
+
+
+def jobs_by_study(jobs: list[tuple[str, dict[str, str]]]) -> dict[str, set[str]]:
+    """The rules a dry run schedules, by the study they belong to (a per-subject stage by its
+    ``study`` wildcard, a study rule by its name's prefix; study targets and `all` left out)."""
+    studies = ("engine_reference", "tracking_formulations", "force_sharing", "adaptive_ioc")
+    engine = {"track_2d", "predict_2d", "track_3d"}
+    out: dict[str, set[str]] = {}
+    for rule, wildcards in jobs:
+        if rule in studies or rule == "all":
+            continue
+        study = wildcards.get("study") or ("engine_reference" if rule in engine else
+                                           next((s for s in studies if rule.startswith(f"{s}_")), rule))
+        out.setdefault(study, set()).add(rule)
+    return out
+
+
+def bump_stage_version(wf: Workflow, stage: str) -> None:
+    """Raise one library stage version in the copy's gaitflow.stages (what a numerical change to
+    that stage's library code does); the copy's Snakefile imports the copy's library."""
+    path = wf.root / "workflow/gaitflow/stages.py"
+    text = path.read_text()
+    new, n = re.subn(rf'("{stage}":\s*)(\d+)', lambda m: f"{m.group(1)}{int(m.group(2)) + 1}", text, count=1)
+    assert n == 1, f"no stage version {stage!r} in {path}"
+    path.write_text(new)

@@ -1,16 +1,19 @@
 """The adaptive_ioc study's rules through Snakemake: the job layout (one job per participant and
 method) and a two-iteration IOC of the synthetic known-weight problem through the rule, whose
 logged weights must follow the update rule and whose solution must satisfy the symmetry and speed
-constraints. The real run takes a few minutes (cold reference chain + IOC job)."""
+constraints. The real run takes a few minutes (cold reference chain + IOC job). Caching: dry runs on a stubbed
+run of the default target show which jobs an edit reruns."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from gaitflow.io import read_parquet
 from gaitflow.ocp.gait import mirror_permutation
-from tests.workflow_copy import Workflow
+from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
 
 pytestmark = pytest.mark.snakemake
 
@@ -69,8 +72,9 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
     w = log[["w1", "w2", "w3", "w4"]].to_numpy(float)
     np.testing.assert_allclose(w[0], [0.25, 1.0, 0.25, 1.0])
     # the update rule by hand from the logged cost vectors (eta 20, momentum 0.5, clip 1, bound w0/10)
-    g = [log[[f"c_pred_{i}" for i in range(1, 5)]].to_numpy(float)[k] - log[[f"c_ref_{i}" for i in range(1, 5)]].to_numpy(float)[k]
-         for k in range(2)]
+    c_pred = log[[f"c_pred_{i}" for i in range(1, 5)]].to_numpy(float)
+    c_ref = log[[f"c_ref_{i}" for i in range(1, 5)]].to_numpy(float)
+    g = [c_pred[k] - c_ref[k] for k in range(2)]
     clip = [gk * min(1.0, 1.0 / np.linalg.norm(gk)) for gk in g]
     lower = 0.1 * w[0]
     v1 = 20.0 * clip[0]
@@ -94,3 +98,30 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
     aperm, _ = mirror_permutation([c.split(".")[0] for c in acts])
     a0, a1 = solution[acts].iloc[0].to_numpy(), solution[acts].iloc[-1].to_numpy()
     np.testing.assert_allclose(a1, a0[aperm], atol=1e-6)
+
+
+# ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
+
+
+@pytest.fixture
+def run_copy(finished: Path, tmp_path: Path) -> Workflow:
+    return copy_run(finished, tmp_path / "wf")
+
+
+def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["adaptive_ioc"]["ga"].update(population=12))
+    jobs = run_copy.scheduled()
+    assert jobs_by_study(jobs) == {"adaptive_ioc": {"adaptive_ioc_ga", "adaptive_ioc_report"}}
+    assert sorted(w["subject"] for r, w in jobs if r == "adaptive_ioc_ga") == [f"p{i:02d}" for i in range(1, 11)]
+
+
+def test_a_stage_version_bump_reruns_the_study_and_its_report(run_copy: Workflow) -> None:
+    bump_stage_version(run_copy, "adaptive_ioc")
+    jobs = run_copy.scheduled()
+    assert jobs_by_study(jobs) == {"adaptive_ioc": {"adaptive_ioc_reference", "adaptive_ioc_run", "adaptive_ioc_ga",
+                                                    "adaptive_ioc_eta_grid", "adaptive_ioc_report"}}

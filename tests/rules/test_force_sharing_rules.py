@@ -1,13 +1,16 @@
 """The force_sharing rules through Snakemake: the jobs the target schedules, and the
-counterexample rule's interface file."""
+counterexample rule's interface file; caching: dry runs on a stubbed run of the default target
+show which jobs an edit reruns."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
-from tests.workflow_copy import Workflow
+from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
 
 pytestmark = pytest.mark.snakemake
 
@@ -39,3 +42,39 @@ def test_counterexample_rule_writes_the_interface_file(workflow_copy: Workflow) 
     np.testing.assert_allclose(row.loc["max_bilevel", "distance"], row.loc["ikkt", "distance"], atol=1e-6)
     assert row.loc["bilevel", "distance"] < row.loc["ikkt", "distance"]
     assert (workflow_copy.root / "results/force_sharing/counterexample.png").stat().st_size > 10_000
+
+
+# ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
+
+
+@pytest.fixture
+def run_copy(finished: Path, tmp_path: Path) -> Workflow:
+    return copy_run(finished, tmp_path / "wf")
+
+
+def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["force_sharing"].update(max_cycles=3))
+    assert jobs_by_study(run_copy.scheduled()) == {"force_sharing": {
+        "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report"}}
+
+
+def test_editing_one_datasets_muscles_reruns_only_that_dataset(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["force_sharing"]["muscles"]["ceinms_s06"].pop())
+    jobs = [(r, w) for r, w in run_copy.scheduled("force_sharing") if r != "force_sharing"]
+    assert {w["subject"] for _, w in jobs} == {"ceinms_s06"}
+    assert jobs_by_study(jobs) == {"force_sharing": {
+        "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report"}}
+
+
+def test_a_stage_version_bump_reruns_the_study_and_its_reports(run_copy: Workflow) -> None:
+    bump_stage_version(run_copy, "force_sharing")
+    jobs = run_copy.scheduled()
+    assert jobs_by_study(jobs) == {"force_sharing": {
+        "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report",
+        "force_sharing_counterexample"}}
+    assert sorted(w["subject"] for r, w in jobs if r == "force_sharing_report") == ["ceinms_s06", "rajagopal_walk"]

@@ -11,7 +11,6 @@ import pytest
 import yaml
 
 from gaitflow.io import read_parquet
-
 from tests.workflow_copy import SMALL_SHEET_ROWS, Workflow
 
 pytestmark = pytest.mark.snakemake

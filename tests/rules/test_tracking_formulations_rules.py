@@ -1,9 +1,13 @@
 """Rules tracking_formulations_solve and tracking_formulations_table through Snakemake: one
 formulation on a short window of the shipped Rajagopal walk (pelvis residual tolerance re-checked
 on the saved trajectories with Pinocchio's numeric RNEA), then the table rule marking runs that did
-not converge with 'x'."""
+not converge with 'x'. Caching: dry runs on a stubbed run of the default target show which jobs an
+edit reruns (the crutch-trial settings leave the shipped trial's eight solve jobs alone)."""
 
 from __future__ import annotations
+
+import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -13,7 +17,7 @@ import pytest
 from gaitflow.io import read_parquet, write_parquet
 from gaitflow.model.osim import load_model
 from gaitflow.studies.tracking_formulations.formulations import FORMULATIONS, GUESSES, LOCKED_27DOF, TOLERANCES
-from tests.workflow_copy import Workflow
+from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
 
 pytestmark = pytest.mark.snakemake
 
@@ -23,7 +27,8 @@ OUT = "results/tracking_formulations/rajagopal_walk"
 def _short_config(wf: Workflow) -> None:
     path = wf.root / "config/config.yaml"
     text = path.read_text()
-    old = "    window_s: 0.3             # quick preset: first 0.3 s of the gait cycle, 8 intervals\n    n_intervals: 8\n"
+    old = ("    window_s: 0.3             # quick preset: first 0.3 s of the gait cycle, 8 intervals\n"
+           "    n_intervals: 8\n")
     assert old in text
     path.write_text(text.replace(old, "    window_s: 0.1\n    n_intervals: 4\n    scheme: trapezoidal\n"))
 
@@ -112,10 +117,71 @@ def test_one_formulation_on_a_short_window_then_the_table(workflow_copy: Workflo
     assert (c1[["iterations_mean", "time_s_mean", "same_solution", "rmse_marker_cm", "rmse_grf_n"]] == "x").all()
     b2 = out[(out.formulation == "B2") & (out.tolerance == "half")].iloc[0]
     assert b2["converged"] == "4" and b2["same_solution"] == "x" and b2["iterations_mean"] != "x"
-    md = (wf.root / f"{OUT}/table_formulations.md").read_text()
+    md = re.sub(r" +", " ", (wf.root / f"{OUT}/table_formulations.md").read_text())  # cells, not padding
     assert "| C1 | full | 0/5 | x | x |" in md
     rows = pd.read_csv(wf.root / f"{OUT}/runs.csv")
     assert len(rows) == 80 and not rows.loc[(rows.formulation == "B2") & (rows.guess == "mean") &
                                             (rows.tolerance == "half"), "converged"].iloc[0]
     for fig in ("coordinates", "reactions", "torques", "convergence"):
         assert (wf.root / f"{OUT}/fig_{fig}.png").stat().st_size > 10_000
+
+
+# ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
+
+TF_RULES = {"tracking_formulations_crutch_trial", "tracking_formulations_solve", "tracking_formulations_table"}
+
+
+@pytest.fixture(scope="module")
+def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
+
+
+@pytest.fixture
+def run_copy(finished: Path, tmp_path: Path) -> Workflow:
+    return copy_run(finished, tmp_path / "wf")
+
+
+def _solves(jobs: list[tuple[str, dict[str, str]]]) -> list[tuple[str, str]]:
+    return sorted((w["trial"], w["formulation"]) for r, w in jobs if r == "tracking_formulations_solve")
+
+
+def _tables(jobs: list[tuple[str, dict[str, str]]]) -> list[str]:
+    return sorted(w["trial"] for r, w in jobs if r == "tracking_formulations_table")
+
+
+def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(n_intervals=9))
+    jobs = run_copy.scheduled()
+    assert jobs_by_study(jobs) == {"tracking_formulations": TF_RULES}
+    assert _solves(jobs) == [(t, f) for t in ("rajagopal_walk", "synthetic_crutch") for f in FORMULATIONS]
+
+
+def test_editing_the_crutch_trial_settings_leaves_the_shipped_trials_solves(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(
+        crutch_trial={"body_weight_fraction": 0.2}))
+    jobs = run_copy.scheduled("tracking_formulations")
+    assert {r for r, _ in jobs} == TF_RULES | {"tracking_formulations"}
+    assert _solves(jobs) == [("synthetic_crutch", f) for f in FORMULATIONS]  # not rajagopal_walk's eight
+    assert _tables(jobs) == ["synthetic_crutch"]
+
+
+def test_the_shipped_trials_crutches_switch_leaves_the_crutch_trial(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(crutches={"enabled": True}))
+    jobs = run_copy.scheduled("tracking_formulations")
+    assert _solves(jobs) == [("rajagopal_walk", f) for f in FORMULATIONS]
+    assert _tables(jobs) == ["rajagopal_walk"]
+    assert "tracking_formulations_crutch_trial" not in {r for r, _ in jobs}
+
+
+def test_editing_a_table_setting_reruns_only_the_tables(run_copy: Workflow) -> None:
+    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(same_solution_tol=1e-2))
+    jobs = run_copy.scheduled("tracking_formulations")
+    assert {r for r, _ in jobs} == {"tracking_formulations_table", "tracking_formulations"}
+    assert _tables(jobs) == ["rajagopal_walk", "synthetic_crutch"]
+
+
+def test_a_stage_version_bump_reruns_the_study_and_its_table(run_copy: Workflow) -> None:
+    bump_stage_version(run_copy, "tracking_formulations")
+    jobs = run_copy.scheduled()
+    assert jobs_by_study(jobs) == {"tracking_formulations": TF_RULES}
+    assert _tables(jobs) == ["rajagopal_walk", "synthetic_crutch"]
