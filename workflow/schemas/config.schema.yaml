@@ -138,7 +138,7 @@ properties:
     type: object
     additionalProperties: false
     default: {}
-    description: the engine's reference problems (rules track_2d, predict_2d, track_3d)
+    description: "study engine_reference: the engine's reference problems (rules track_2d, predict_2d, track_3d in rules/engine_reference.smk; outputs results/engine_reference/<problem>/solution.parquet)"
     properties:
       track_2d:
         type: object
