@@ -66,7 +66,7 @@ def test_direct_problem_speed() -> None:
                      "sensitivity_s": round(sens, 3),
                      "torque_error_nm": float(np.abs(torque - d.torques).max()), "status": cold.status,
                      "build_cpu_s": round(build_cpu, 3), "cold_cpu_s": round(cold_cpu, 3),
-                     "warm_cpu_s": round(warm_cpu, 3), "nlp_build_s": round(cold.report["nlp_build_s"], 3)})
+                     "warm_cpu_s": round(warm_cpu, 3), "nlp_build_s": round(cold.solver.extra["nlp_build_s"], 3)})
     table = pd.DataFrame(rows)
     out = ROOT / "results/benchmarks"
     out.mkdir(parents=True, exist_ok=True)
