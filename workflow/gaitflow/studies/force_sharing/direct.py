@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -40,10 +40,18 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gaitflow.errors import DataError
+from gaitflow.studies.force_sharing.batched import BatchedIPM, IPMResult
 from gaitflow.studies.force_sharing.objectives import FrameData, Term
 from gaitflow.ocp.transcription import SolveReport
 
-__all__ = ["DirectSolver", "DirectSolution", "feasible_frames", "DEFAULT_IPOPT"]
+__all__ = ["DirectSolver", "DirectSolution", "feasible_frames", "DEFAULT_IPOPT", "METHODS"]
+
+#: ``batched``: every frame's problem by the batched interior-point method of
+#: :mod:`gaitflow.studies.force_sharing.batched`, IPOPT on the frames where it does not converge;
+#: ``ipopt``: one IPOPT NLP over all frames.
+METHODS = ("batched", "ipopt")
+#: the batched method's tolerance is never looser than this (its iterations are cheap).
+BATCHED_TOL_MAX = 1e-10
 
 #: lower bound of the power-mean epigraph variables (normalised objectives are O(1)).
 RHO_MIN = 1e-9
@@ -62,6 +70,12 @@ class DirectSolution:
     lam_g: np.ndarray
     lam_x: np.ndarray
     solver: SolveReport
+    #: per frame: "batched" (converged there), "ipopt:<status>" (solved by IPOPT: method
+    #: "ipopt", or the fallback for a frame the batched method did not solve)
+    frame_status: list[str] = field(default_factory=list)
+    #: per fallback frame: why the batched method did not solve it
+    diagnosis: dict[int, str] = field(default_factory=dict)
+    ipm: IPMResult | None = None  # the batched method's iterate (for warm starts)
 
     @property
     def status(self) -> str:
@@ -120,9 +134,13 @@ class DirectSolver:
     already normalised), built once; :meth:`solve` takes the weights (any scale; only ratios
     matter) and an optional warm start."""
 
-    def __init__(self, data: FrameData, terms: Sequence[Term], ipopt: Mapping[str, Any] | None = None) -> None:
+    def __init__(self, data: FrameData, terms: Sequence[Term], ipopt: Mapping[str, Any] | None = None,
+                 method: str = "batched") -> None:
         import casadi as ca
 
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        self.method = method
         self.data = data
         self.terms = list(terms)
         n_t, n_j, n_m = data.moment_arms.shape
@@ -160,6 +178,7 @@ class DirectSolver:
         x0_e: list[np.ndarray] = []
         self._extra_terms: list[int] = []
         self._max_rows: dict[int, np.ndarray] = {}  # term -> its epigraph rows within a frame's g
+        self._rho_rows: dict[int, int] = {}  # power-mean term -> its epigraph row within a frame's g
         for k, term in enumerate(self.terms):
             a_k, b_k = take(n_m), take(n_m)
             g = a_k * x + b_k
@@ -191,6 +210,7 @@ class DirectSolver:
             # sum_i h_i / rho^(p-1) <= rho  <=>  rho >= (sum_i h_i)^(1/p)
             rho = ca.SX.sym(f"rho{k}")
             extras.append(rho)
+            self._rho_rows[k] = sum(int(part.numel()) for part in g_parts)
             g_parts.append(ca.sum1(h) / rho ** (term.root - 1.0) - rho)
             lbg_f.append(np.array([-np.inf]))
             ubg_f.append(np.zeros(1))
@@ -226,7 +246,9 @@ class DirectSolver:
         self._sym = {"zf": zf, "w": w, "p": p, "gf": gf, "objf": objf}
         self._ipopt = {**DEFAULT_IPOPT, **dict(ipopt or {})}
         self._nlps: dict[tuple[int, ...], tuple[Any, np.ndarray]] = {}
-        self.solver: Any = None  # the casadi nlpsol of the last solve (for its stats())
+        self.solver: Any = None  # the casadi nlpsol of the last IPOPT solve (for its stats())
+        self._ipm = BatchedIPM(data, self.terms) if method == "batched" else None
+        self._fallbacks: dict[tuple[int, ...], DirectSolver] = {}
         self._last: DirectSolution | None = None
 
     def _nlp(self, max_terms: tuple[int, ...]) -> tuple[Any, np.ndarray]:
@@ -340,10 +362,86 @@ class DirectSolver:
 
     # -- solve -----------------------------------------------------------------------------
     def solve(self, weights: Sequence[float], warm: DirectSolution | None = None) -> DirectSolution:
+        """The forces minimising sum_k w_k phi_k on every frame (weights normalised to sum 1).
+        ``warm``: a previous solution of this solver (any weights)."""
         w = np.asarray(weights, dtype=float)
         if w.shape != (self.n_k,) or np.any(w < 0) or w.sum() <= 0:
             raise DataError(f"weights must be {self.n_k} non-negative numbers, not all zero; got {w}", key="weights")
         w = w / w.sum()
+        if self.method == "batched":
+            sol = self._solve_batched(w, warm)
+        else:
+            sol = self._solve_ipopt(w, warm)
+        self._last = sol
+        return sol
+
+    def _solve_batched(self, w: np.ndarray, warm: DirectSolution | None) -> DirectSolution:
+        """Every frame by the batched interior-point method; the frames it does not solve by
+        IPOPT (one NLP over those frames), each such frame's reason in ``diagnosis``."""
+        assert self._ipm is not None
+        start = time.perf_counter()
+        tol = min(float(self._ipopt.get("tol", BATCHED_TOL_MAX)), BATCHED_TOL_MAX)
+        res = self._ipm.solve(w, warm=warm.ipm if warm is not None else None, tol=tol)
+        x = res.x
+        forces = self.data.f_min + self.span * x
+        z = self.lift(forces).reshape(self.n_t, self.n_zf)
+        z[:, : self.n_m] = x
+        lam_g = np.zeros((self.n_t, self.n_gf))
+        lam_x = np.zeros((self.n_t, self.n_zf))
+        n_j = self.data.moment_arms.shape[1]
+        lam_g[:, :n_j] = res.nu
+        lam_x[:, : self.n_m] = res.zu - res.zl
+        for j, k in enumerate(res.max_terms):
+            z[:, self.n_m + self._extra_terms.index(k)] = res.s[:, j]
+            lam_g[:, self._max_rows[k]] = res.zm[:, j]
+        for k, row in self._rho_rows.items():
+            if w[k] > 0:  # the epigraph row is active, its multiplier w_k / p_k (module docstring)
+                lam_g[:, row] = w[k] / self.terms[k].root
+        frame_status = ["batched"] * self.n_t
+        diagnosis: dict[int, str] = {}
+        failed = np.flatnonzero(~res.converged)
+        status, success, extra = "Solve_Succeeded", True, {"nlp_build_s": 0.0, "fallback_frames": float(len(failed)),
+                                                         "batched_iterations_max": float(res.iterations.max(initial=0)),
+                                                         "batched_iterations_mean": float(res.iterations.mean())}
+        iterations = int(res.iterations.max(initial=0))
+        if len(failed):
+            for t in failed:
+                why = ("a weighted power mean is ~0 (not differentiable there)" if not res.smooth[t] else
+                       f"not converged in {res.iterations[t]} iterations (dual residual {res.dual_residual[t]:.1e}, "
+                       f"primal {res.primal_residual[t]:.1e}, mu {res.mu[t]:.1e})")
+                diagnosis[int(t)] = f"batched: {why}"
+            sub = self._fallback(tuple(failed.tolist()))
+            fb = sub._solve_ipopt(w, None)
+            zt, lg, lx = (v.reshape(len(failed), -1) for v in (fb.z, fb.lam_g, fb.lam_x))
+            z[failed], lam_g[failed], lam_x[failed] = zt, lg, lx
+            x[failed] = zt[:, : self.n_m]
+            forces = self.data.f_min + self.span * x
+            for t in failed:
+                frame_status[t] = f"ipopt:{fb.status}"
+            status, success = (status, True) if fb.success else (fb.status, False)
+            extra["nlp_build_s"] = fb.solver.extra.get("nlp_build_s", 0.0)
+            extra["fallback_iterations"] = float(fb.iterations)
+            iterations += fb.iterations
+            self.solver = sub.solver
+        z, lam_g, lam_x = z.ravel(), lam_g.ravel(), lam_x.ravel()
+        g = self._g(z)
+        viol = float(np.max(np.concatenate([np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0), [0.0]])))
+        objective = float(self.phi_values(forces) @ w)
+        report = SolveReport(status, success, iterations, time.perf_counter() - start, objective, viol, extra)
+        return DirectSolution(forces=forces, z=z, lam_g=lam_g, lam_x=lam_x, solver=report, frame_status=frame_status,
+                              diagnosis=diagnosis, ipm=res)
+
+    def _fallback(self, frames: tuple[int, ...]) -> DirectSolver:
+        """The IPOPT problem of the frames ``frames`` alone (cached)."""
+        if frames not in self._fallbacks:
+            idx = np.asarray(frames, dtype=int)
+            terms = [replace(t, **{name: getattr(t, name)[idx] for name in ("a", "b", "c1", "c2", "c3")
+                                   if getattr(t, name) is not None}) for t in self.terms]
+            self._fallbacks[frames] = DirectSolver(self.data.subset(idx), terms, self._ipopt, method="ipopt")
+        return self._fallbacks[frames]
+
+    def _solve_ipopt(self, w: np.ndarray, warm: DirectSolution | None) -> DirectSolution:
+        """All frames in one IPOPT NLP (weights already normalised)."""
         start = time.perf_counter()
         solver, rows = self._nlp(tuple(k for k in self._max_rows if w[k] > 0))
         self.solver = solver
@@ -375,9 +473,8 @@ class DirectSolver:
         viol = float(np.max(np.concatenate([np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0), [0.0]])))
         report = SolveReport(str(stats.get("return_status")), bool(stats.get("success")),
                              int(stats.get("iter_count", -1)), wall, float(out["f"]), viol, {"nlp_build_s": nlp_build})
-        sol = DirectSolution(forces=self.forces_of(z), z=z, lam_g=lam_g, lam_x=lam_x, solver=report)
-        self._last = sol
-        return sol
+        return DirectSolution(forces=self.forces_of(z), z=z, lam_g=lam_g, lam_x=lam_x, solver=report,
+                              frame_status=[f"ipopt:{report.status}"] * self.n_t)
 
     # -- sensitivity -----------------------------------------------------------------------
     def active_constraints(self, sol: DirectSolution, tol: float = 1e-6) -> tuple[np.ndarray, np.ndarray]:
