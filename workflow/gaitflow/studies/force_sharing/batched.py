@@ -37,6 +37,8 @@ __all__ = ["BatchedIPM", "IPMResult"]
 
 #: fraction to the boundary.
 TAU = 0.995
+#: backtracking cuts (halvings) of a step at most
+LINE_SEARCH_CUTS = 8
 #: floor of the power-mean sums in the derivatives (the frame is then marked, see PHI_MIN)
 S_FLOOR = 1e-300
 #: a weighted power mean (normalised objectives are O(1)) below this at the solution marks the
@@ -263,8 +265,43 @@ class BatchedIPM:
             dx, ds, dnu, ddl, ddu, ddm, dzl, dzu, dzm = direction(cl, cu, cm)
             ap = np.minimum(1.0, TAU * np.minimum.reduce([step(dl, ddl), step(du, ddu), step(dm, ddm)]))
             ad = np.minimum(1.0, TAU * np.minimum.reduce([step(zla, dzl), step(zua, dzu), step(zma, dzm)]))
-            # one step length for primal and dual variables (the objective is nonlinear)
+            # one step length for primal and dual variables (the objective is nonlinear), cut
+            # back until the residual of the perturbed KKT conditions (target mu) decreases: the
+            # Newton direction is a descent direction of its norm; without this a warm start
+            # can cycle on a strongly curved power mean
             al = np.minimum(ap, ad)
+            mbt = mbt[keep]
+            ra_k = ra[keep]
+
+            def residual(sel: np.ndarray, a_: np.ndarray) -> np.ndarray:
+                a1, a2 = a_[:, None], a_[:, None, None]
+                xt = xa[sel] + a1 * dx[sel]
+                st = sa[sel] + a1 * ds[sel]
+                nut = nua[sel] + a1 * dnu[sel]
+                zlt, zut, zmt = zla[sel] + a1 * dzl[sel], zua[sel] + a1 * dzu[sel], zma[sel] + a2 * dzm[sel]
+                dut, dmt = du[sel] + a1 * ddu[sel], dm[sel] + a2 * ddm[sel]
+                _, gr, _, _, _ = self._mean(mean_idx, w_mean, xt, act[sel], hessian=False)
+                mt = mat[sel]
+                t1, t2 = target[sel][:, None], target[sel][:, None, None]
+                parts = [gr + np.einsum("tjm,tj->tm", aa[sel], nut) - zlt + zut + np.einsum("tkm,tkm->tm", zmt, mt),
+                         w_max[None, :] - zmt.sum(axis=2), np.einsum("tjm,tm->tj", aa[sel], xt) - ra_k[sel],
+                         (1.0 - xt) - dut, xt * zlt - t1, dut * zut - t1]
+                sq = sum((q.reshape(len(xt), -1) ** 2).sum(axis=1) for q in parts)
+                if n_s:
+                    sq = sq + (((st[:, :, None] - (mt * xt[:, None, :] + mbt[sel])) - dmt) ** 2).sum(axis=(1, 2))
+                    sq = sq + ((dmt * zmt - t2) ** 2).sum(axis=(1, 2))
+                return np.sqrt(sq)
+
+            every = np.arange(n)
+            norm0 = residual(every, np.zeros(n))
+            trial = every
+            for _cut in range(LINE_SEARCH_CUTS):
+                worse = residual(trial, al[trial]) > (1.0 - 1e-4 * al[trial]) * norm0[trial]
+                trial = trial[worse]
+                if len(trial) == 0:
+                    break
+                if _cut < LINE_SEARCH_CUTS - 1:
+                    al[trial] *= 0.5
             x[act] = xa + al[:, None] * dx
             s[act] = sa + al[:, None] * ds
             nu[act] = nua + al[:, None] * dnu
