@@ -1,75 +1,109 @@
-"""Benchmark: the vectorised direct force-sharing problem on 100 frames of 35 muscles (the issue's
-size) -> results/benchmarks/force_sharing_direct.csv: build time, cold and warm solve times and
-IPOPT iterations for the stance and swing synthetic weights, and one KKT sensitivity (wall times,
-and process CPU times in the *_cpu_s columns: the machine may be shared).
+"""Benchmark: the direct force-sharing problem on 100 frames of 35 muscles (issue 13's size), by
+the batched per-frame interior-point method (``DirectSolver`` default) and by the all-frames
+IPOPT NLP (``method="ipopt"``), for the stance and swing synthetic weights ->
+``results/benchmarks/force_sharing_direct.json``: a list of records with the fields of the
+engine benchmark (the lead merges them into ``engine.json``) and a CSV beside it.
 
-Measured the same hour (2 cores loaded ~4x by other jobs, so wall ~ 2x CPU), wall / CPU:
+Record fields: ``problem`` "force_sharing_direct"; ``n_intervals`` None (the problem has frames,
+``n_frames``/``n_muscles``); ``build_s`` (wall, solver construction); ``solve_s`` the *warm*
+re-solve's process CPU time (issue 13's row and target are CPU times: the machine is shared),
+``solve_wall_s`` its wall time; ``wall_s`` the wall time of the whole record (build, cold, warm);
+``iterations`` of the warm solve (the batched method: its largest per-frame count);
+``status``; ``compiled``/``cached_build`` false (no generated code); ``load_average`` (1-minute,
+at the start of the record); ``target_s`` 0.05. Also cold times, the KKT sensitivity's time,
+fallback frames, and the largest force difference between the two methods (N).
 
-- before (nlpsol expanding the mapped NLP into one SX graph of all frames and differentiating it
-  whole; every max-term epigraph row in every solve): build 26.2 s / 12.6 s; stance cold 9.2 s /
-  4.4 s (27 IPOPT iterations), warm 3.6 s / 1.7 s (12); swing cold 6.5 s / 3.2 s (23), warm
-  3.6 s / 1.8 s (14).
-- after (per-frame derivative functions mapped over the frames, block-diagonal Jacobian and
-  Hessian given to IPOPT; epigraph rows of zero-weight max terms left out): build 0.64 s /
-  0.34 s, plus 0.8 s wall for the NLP of each new set of weighted max terms (nlp_build_s, in the
-  first solve's CPU time); stance cold 2.4 s / 1.5 s (20), warm 1.3 s / 0.64 s (11); swing (one
-  max term weighted, w12) cold 5.8 s / 3.3 s (24), warm 3.3 s / 1.7 s (13).
+``GAITFLOW_BENCH_SMOKE=1``: 5 frames, written under ``GAITFLOW_BENCH_OUT`` if set (the unit
+test ``tests/unit/studies/force_sharing/test_benchmark_smoke.py`` runs it so it cannot rot).
 
-The KKT system was block-diagonal per frame before and after (Hessian 359, Jacobian 674
-non-zeros per frame). What remains is IPOPT's own linear algebra (MUMPS): ~1.4 ms CPU per frame
-and iteration with the 3 x 35 max-term epigraph rows, ~0.35 ms without them; casadi's function
-evaluations are ~0.3-0.5 s CPU of a solve. ``mu_strategy: monotone`` halves a solve again but at
-the same ``tol`` stops ~0.1 N from the adaptive solution (final barrier parameter ~tol/10)."""
+Measured (2 cores shared with other jobs; wall / CPU): see the closing note of the
+force-sharing-speed branch; before (IPOPT NLP over all frames), load 4.8: build 0.18 s / 0.08 s,
+stance warm 0.31 s / 0.18 s (11 iterations), swing warm 0.62 s / 0.42 s (13 iterations).
+"""
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from gaitflow.studies.force_sharing.objectives import candidate_objectives, normalised, objective_scales
 from gaitflow.studies.force_sharing.direct import DirectSolver
+from gaitflow.studies.force_sharing.objectives import candidate_objectives, normalised, objective_scales
 from gaitflow.studies.force_sharing.synthetic import weight_vector
 from tests.unit.studies.force_sharing._data import random_frames
 
 ROOT = Path(__file__).resolve().parents[2]
 WEIGHTS = {"stance": {"w5": 0.22, "w6": 0.18, "w10": 0.05, "w13": 0.33, "w14": 0.22},
            "swing": {"w7": 0.61, "w12": 0.25, "w13": 0.15}}
+TARGET_S = 0.05
+IPOPT = {"tol": 1e-8}
+
+
+def run(n_frames: int = 100, n_muscles: int = 35, out_dir: Path | None = None) -> list[dict[str, Any]]:
+    """The records (one per method and weights) and the files in ``out_dir``."""
+    d = random_frames(n_t=n_frames, n_j=4, n_m=n_muscles, seed=0)
+    terms = normalised(candidate_objectives(d), objective_scales(d, candidate_objectives(d)))
+    records: list[dict[str, Any]] = []
+    forces: dict[tuple[str, str], np.ndarray] = {}
+    for method in ("batched", "ipopt"):
+        load = os.getloadavg()[0]
+        start, cpu = time.perf_counter(), time.process_time()
+        solver = DirectSolver(d, terms, IPOPT, method=method)
+        build, build_cpu = time.perf_counter() - start, time.process_time() - cpu
+        first = True
+        for phase, weights in WEIGHTS.items():
+            rec_start = time.perf_counter()
+            if not first:
+                load = os.getloadavg()[0]
+            w = weight_vector(weights)
+            cpu, wall = time.process_time(), time.perf_counter()
+            cold = solver.solve(w)
+            cold_cpu, cold_wall = time.process_time() - cpu, time.perf_counter() - wall
+            w2 = w.copy()
+            w2[w2 > 0] *= np.linspace(0.9, 1.1, int((w2 > 0).sum()))
+            cpu, wall = time.process_time(), time.perf_counter()
+            warm = solver.solve(w2, warm=cold)
+            warm_cpu, warm_wall = time.process_time() - cpu, time.perf_counter() - wall
+            start = time.perf_counter()
+            solver.sensitivity(w, cold)
+            sens = time.perf_counter() - start
+            forces[(method, phase)] = warm.forces
+            torque = np.einsum("tjm,tm->tj", d.moment_arms, warm.forces)
+            records.append({
+                "problem": "force_sharing_direct", "method": method, "weights": phase, "n_intervals": None,
+                "n_frames": d.n_frames, "n_muscles": d.n_muscles,
+                "build_s": round(build, 4) if first else 0.0, "build_cpu_s": round(build_cpu, 4) if first else 0.0,
+                "nlp_build_s": round(float(cold.solver.extra.get("nlp_build_s", 0.0)), 4),
+                "solve_s": round(warm_cpu, 4), "solve_wall_s": round(warm_wall, 4),
+                "wall_s": round((build if first else 0.0) + time.perf_counter() - rec_start, 4),
+                "iterations": int(warm.iterations), "status": warm.status, "success": bool(warm.success),
+                "cold_s": round(cold_cpu, 4), "cold_wall_s": round(cold_wall, 4), "cold_iterations": int(cold.iterations),
+                "fallback_frames": int(cold.solver.extra.get("fallback_frames", 0) + warm.solver.extra.get("fallback_frames", 0)),
+                "sensitivity_s": round(sens, 4), "torque_error_nm": float(np.abs(torque - d.torques).max()),
+                "compiled": False, "cached_build": False, "load_average": round(load, 2), "target_s": TARGET_S})
+            first = False
+    for rec in records:
+        other = "ipopt" if rec["method"] == "batched" else "batched"
+        rec["max_force_difference_n"] = float(np.abs(forces[(rec["method"], rec["weights"])]
+                                                     - forces[(other, rec["weights"])]).max())
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        (out_dir / "force_sharing_direct.json").write_text(json.dumps(records, indent=1) + "\n")
+        pd.DataFrame(records).to_csv(out_dir / "force_sharing_direct.csv", index=False)
+    return records
 
 
 def test_direct_problem_speed() -> None:
-    d = random_frames(n_t=100, n_j=4, n_m=35, seed=0)
-    terms = normalised(candidate_objectives(d), objective_scales(d, candidate_objectives(d)))
-    start, cpu = time.perf_counter(), time.process_time()
-    solver = DirectSolver(d, terms, {"tol": 1e-8})
-    build, build_cpu = time.perf_counter() - start, time.process_time() - cpu
-    rows = []
-    for phase, weights in WEIGHTS.items():
-        w = weight_vector(weights)
-        cpu = time.process_time()
-        cold = solver.solve(w)
-        cold_cpu = time.process_time() - cpu
-        w2 = w.copy()
-        w2[w2 > 0] *= np.linspace(0.9, 1.1, int((w2 > 0).sum()))
-        cpu = time.process_time()
-        warm = solver.solve(w2, warm=cold)
-        warm_cpu = time.process_time() - cpu
-        start = time.perf_counter()
-        solver.sensitivity(w, cold)
-        sens = time.perf_counter() - start
-        torque = np.einsum("tjm,tm->tj", d.moment_arms, cold.forces)
-        rows.append({"weights": phase, "frames": d.n_frames, "muscles": d.n_muscles, "build_s": round(build, 3),
-                     "cold_s": round(cold.wall_time_s, 3), "cold_iterations": cold.iterations,
-                     "warm_s": round(warm.wall_time_s, 3), "warm_iterations": warm.iterations,
-                     "sensitivity_s": round(sens, 3),
-                     "torque_error_nm": float(np.abs(torque - d.torques).max()), "status": cold.status,
-                     "build_cpu_s": round(build_cpu, 3), "cold_cpu_s": round(cold_cpu, 3),
-                     "warm_cpu_s": round(warm_cpu, 3), "nlp_build_s": round(cold.solver.extra["nlp_build_s"], 3)})
-    table = pd.DataFrame(rows)
-    out = ROOT / "results/benchmarks"
-    out.mkdir(parents=True, exist_ok=True)
-    table.to_csv(out / "force_sharing_direct.csv", index=False)
-    print(table.to_string(index=False))
-    assert (table["status"] == "Solve_Succeeded").all() and (table["torque_error_nm"] < 1e-6).all()
+    smoke = os.environ.get("GAITFLOW_BENCH_SMOKE", "") not in ("", "0")
+    out = Path(os.environ.get("GAITFLOW_BENCH_OUT", ROOT / "results/benchmarks"))
+    records = run(n_frames=5 if smoke else 100, out_dir=out)
+    print(pd.DataFrame(records).drop(columns=["problem", "n_intervals", "compiled", "cached_build"]).to_string(index=False))
+    assert all(r["success"] and r["status"] == "Solve_Succeeded" for r in records)
+    assert all(r["torque_error_nm"] < 1e-6 for r in records)
+    # the two methods' solutions agree to what IPOPT's tolerance (1e-8 here) leaves of the forces
+    assert all(r["max_force_difference_n"] < 0.5 for r in records)

@@ -1,0 +1,21 @@
+"""The force-sharing benchmark at smoke size (5 frames), so that it cannot rot."""
+
+from __future__ import annotations
+
+import json
+
+from tests.benchmarks import test_force_sharing_direct as bench
+
+FIELDS = {"problem", "n_intervals", "build_s", "solve_s", "wall_s", "iterations", "status", "compiled",
+          "cached_build", "load_average", "target_s"}
+
+
+def test_benchmark_smoke(tmp_path, monkeypatch):
+    monkeypatch.setenv("GAITFLOW_BENCH_SMOKE", "1")
+    monkeypatch.setenv("GAITFLOW_BENCH_OUT", str(tmp_path))
+    bench.test_direct_problem_speed()
+    records = json.loads((tmp_path / "force_sharing_direct.json").read_text())
+    assert len(records) == 4 and {r["method"] for r in records} == {"batched", "ipopt"}
+    for r in records:
+        assert FIELDS <= set(r) and r["problem"] == "force_sharing_direct" and r["n_frames"] == 5
+        assert r["target_s"] == 0.05 and r["status"] == "Solve_Succeeded"
