@@ -82,8 +82,9 @@ def run(n_frames: int = 100, n_muscles: int = 35, out_dir: Path | None = None) -
                 "solve_s": round(warm_cpu, 4), "solve_wall_s": round(warm_wall, 4),
                 "wall_s": round((build if first else 0.0) + time.perf_counter() - rec_start, 4),
                 "iterations": int(warm.iterations), "status": warm.status, "success": bool(warm.success),
-                "cold_s": round(cold_cpu, 4), "cold_wall_s": round(cold_wall, 4), "cold_iterations": int(cold.iterations),
-                "fallback_frames": int(cold.solver.extra.get("fallback_frames", 0) + warm.solver.extra.get("fallback_frames", 0)),
+                "cold_s": round(cold_cpu, 4), "cold_wall_s": round(cold_wall, 4),
+                "cold_iterations": int(cold.iterations),
+                "fallback_frames": int(sum(s.solver.extra.get("fallback_frames", 0) for s in (cold, warm))),
                 "sensitivity_s": round(sens, 4), "torque_error_nm": float(np.abs(torque - d.torques).max()),
                 "compiled": False, "cached_build": False, "load_average": round(load, 2), "target_s": TARGET_S})
             first = False
@@ -102,7 +103,8 @@ def test_direct_problem_speed() -> None:
     smoke = os.environ.get("GAITFLOW_BENCH_SMOKE", "") not in ("", "0")
     out = Path(os.environ.get("GAITFLOW_BENCH_OUT", ROOT / "results/benchmarks"))
     records = run(n_frames=5 if smoke else 100, out_dir=out)
-    print(pd.DataFrame(records).drop(columns=["problem", "n_intervals", "compiled", "cached_build"]).to_string(index=False))
+    table = pd.DataFrame(records).drop(columns=["problem", "n_intervals", "compiled", "cached_build"])
+    print(table.to_string(index=False))
     assert all(r["success"] and r["status"] == "Solve_Succeeded" for r in records)
     assert all(r["torque_error_nm"] < 1e-6 for r in records)
     # the two methods' solutions agree to what IPOPT's tolerance (1e-8 here) leaves of the forces

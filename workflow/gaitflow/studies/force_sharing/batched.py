@@ -24,6 +24,10 @@ Frames that do not converge (iteration limit, non-finite values, a power mean at
 not differentiable) are reported as such, per frame, and the caller re-solves them with IPOPT.
 """
 
+# The Newton-step helpers (direction, step, residual) are closures over one iteration's arrays,
+# defined and called within that iteration: B023 (loop variable bound late) cannot bite here.
+# ruff: noqa: B023
+
 from __future__ import annotations
 
 from collections.abc import Sequence
@@ -37,6 +41,12 @@ __all__ = ["BatchedIPM", "IPMResult"]
 
 #: fraction to the boundary.
 TAU = 0.995
+#: a warm start's iterate pushed this far into the interior (x in [0, 1]; multipliers). Measured
+#: (1e-2..1e-6 / 1e-4..1e-9): 1e-2 / 1e-4 saves ~10 % of the iterations along a simplex-grid
+#: path, but moves the bilevel search onto another path that stalls (its Gauss-Newton step sees
+#: no derivative along zero weights of power-mean terms, see the closing note); kept at these.
+WARM_SHIFT = 1e-4
+WARM_SHIFT_Z = 1e-6
 #: backtracking cuts (halvings) of a step at most
 LINE_SEARCH_CUTS = 8
 #: floor of the power-mean sums in the derivatives (the frame is then marked, see PHI_MIN)
@@ -136,9 +146,9 @@ class BatchedIPM:
         m_ineq = 2 * n_m + n_s * n_m
 
         if warm is not None and warm.max_terms == tuple(max_idx.tolist()):
-            x = np.clip(warm.x, 1e-4, 1 - 1e-4)
+            x = np.clip(warm.x, WARM_SHIFT, 1 - WARM_SHIFT)
             nu = warm.nu / self.row_scale
-            zl, zu, zm = (np.maximum(v, 1e-6) for v in (warm.zl, warm.zu, warm.zm))
+            zl, zu, zm = (np.maximum(v, WARM_SHIFT_Z) for v in (warm.zl, warm.zu, warm.zm))
             s = warm.s.copy()
             mu0 = 1e-4
         else:
@@ -188,7 +198,8 @@ class BatchedIPM:
             scale_d = 1.0 + np.abs(grad).max(axis=1)
             rd_inf = np.maximum(np.abs(rdx).max(axis=1), np.abs(rds).max(axis=1, initial=0.0)) / scale_d
             rp_inf = np.maximum.reduce([np.abs(rp).max(axis=1) / (1.0 + np.abs(ra).max(axis=1)),
-                                        np.abs(ru).max(axis=1), np.abs(rm).reshape(len(act), -1).max(axis=1, initial=0.0)])
+                                        np.abs(ru).max(axis=1),
+                                        np.abs(rm).reshape(len(act), -1).max(axis=1, initial=0.0)])
             res_d[act], res_p[act], mu_out[act] = rd_inf, rp_inf, mu
             ok = (rd_inf <= tol) & (rp_inf <= tol) & (mu <= 0.1 * tol)
             smooth[act] = smallest > PHI_MIN
@@ -292,9 +303,11 @@ class BatchedIPM:
                     sq = sq + ((dmt * zmt - t2) ** 2).sum(axis=(1, 2))
                 return np.sqrt(sq)
 
-            every = np.arange(n)
-            norm0 = residual(every, np.zeros(n))
-            trial = every
+            sq0 = sum((q.reshape(n, -1) ** 2).sum(axis=1) for q in (rdx, rds, rp, ru, rm, dl * zla - target[:, None],
+                                                                  du * zua - target[:, None],
+                                                                  dm * zma - target[:, None, None]))
+            norm0 = np.sqrt(sq0)  # the residual at the current point (alpha = 0)
+            trial = np.arange(n)
             for _cut in range(LINE_SEARCH_CUTS):
                 worse = residual(trial, al[trial]) > (1.0 - 1e-4 * al[trial]) * norm0[trial]
                 trial = trial[worse]

@@ -424,12 +424,33 @@ class DirectSolver:
             iterations += fb.iterations
             self.solver = sub.solver
         z, lam_g, lam_x = z.ravel(), lam_g.ravel(), lam_x.ravel()
-        g = self._g(z)
-        viol = float(np.max(np.concatenate([np.maximum(self.lbg - g, 0), np.maximum(g - self.ubg, 0), [0.0]])))
-        objective = float(self.phi_values(forces) @ w)
+        viol, objective = self._violation_objective(z, w)
         report = SolveReport(status, success, iterations, time.perf_counter() - start, objective, viol, extra)
         return DirectSolution(forces=forces, z=z, lam_g=lam_g, lam_x=lam_x, solver=report, frame_status=frame_status,
                               diagnosis=diagnosis, ipm=res)
+
+    def _violation_objective(self, z: np.ndarray, w: np.ndarray) -> tuple[float, float]:
+        """The largest violation of the NLP's rows and bounds, and its objective, at z (numpy:
+        the CasADi functions cost ~4 ms a call on 100 frames, a tenth of a batched solve)."""
+        zt = z.reshape(self.n_t, self.n_zf)
+        x = zt[:, : self.n_m]
+        forces = self.data.f_min + self.span * x
+        a = self.data.moment_arms * self.span[:, None, :]
+        rhs = self.data.torques - np.einsum("tjm,tm->tj", self.data.moment_arms, self.data.f_min)
+        parts = [np.abs(np.einsum("tjm,tm->tj", a, x) - rhs).ravel(), -x.ravel(), (x - 1.0).ravel(), [0.0]]
+        objective = 0.0
+        for k, term in enumerate(self.terms):
+            if k in self._extra_terms:
+                e = zt[:, self.n_m + self._extra_terms.index(k)]
+                if term.kind == "max":
+                    parts.append((term.a * forces + term.b - e[:, None]).ravel())
+                else:
+                    parts.append(term.inner(forces) / e ** (term.root - 1.0) - e)
+                if w[k] > 0:
+                    objective += w[k] * float(e.sum())
+            elif w[k] > 0:
+                objective += w[k] * float(term.inner(forces).sum())
+        return float(max(np.max(p) for p in parts)), objective
 
     def _fallback(self, frames: tuple[int, ...]) -> DirectSolver:
         """The IPOPT problem of the frames ``frames`` alone (cached)."""
