@@ -16,9 +16,14 @@ fallback frames, and the largest force difference between the two methods (N).
 ``GAITFLOW_BENCH_SMOKE=1``: 5 frames, written under ``GAITFLOW_BENCH_OUT`` if set (the unit
 test ``tests/unit/studies/force_sharing/test_benchmark_smoke.py`` runs it so it cannot rot).
 
-Measured (2 cores shared with other jobs; wall / CPU): see the closing note of the
-force-sharing-speed branch; before (IPOPT NLP over all frames), load 4.8: build 0.18 s / 0.08 s,
-stance warm 0.31 s / 0.18 s (11 iterations), swing warm 0.62 s / 0.42 s (13 iterations).
+Measured (2 cores shared with other jobs, 1-minute load ~4.5; wall / CPU; iterations):
+
+- before (one IPOPT NLP over all frames, load 4.8): build 0.18 s / 0.08 s; stance cold 0.46 s /
+  0.41 s (20), warm 0.31 s / 0.18 s (11); swing cold 1.17 s / 0.88 s (24), warm 0.62 s / 0.42 s (13).
+- after (batched per-frame interior point, load 4.45): build 0.12 s / 0.08 s; stance cold
+  0.10 s / 0.060 s (12), warm 0.043 s / 0.029 s (7, mean 4.5 per frame); swing cold 0.092 s /
+  0.061 s (14), warm 0.063 s / 0.038 s (10, mean 6.5). IPOPT in the same run: warm 0.27 s /
+  0.18 s and 0.75 s / 0.50 s. No frame fell back to IPOPT.
 """
 
 from __future__ import annotations
