@@ -79,7 +79,7 @@ def moco_grf(path: Path) -> dict[str, np.ndarray]:
     return out
 
 
-def compare(gait_table, moco_q: dict, moco_f: dict, coordinates: list[str], weight: float) -> dict:  # noqa: ANN001
+def compare(gait_table, moco_q: dict, moco_f: dict, coordinates: list[str], weight: float) -> dict:
     """RMS difference of the two predicted gaits on a common grid (deg or m; body weights)."""
     t_end = min(float(gait_table["time"].iloc[-1]), float(moco_q["time"][-1]))
     grid = np.linspace(0.0, t_end, 101)

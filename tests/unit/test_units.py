@@ -4,11 +4,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from gaitflow.model.osim import read_osim
 import numpy as np
 import pandas as pd
 
 from gaitflow.io.tables import markdown_table, write_markdown_table
+from gaitflow.model.osim import read_osim
 from gaitflow.units import (
     coordinate_units,
     force_sharing_frame_units,

@@ -67,7 +67,7 @@ def _validator_with_defaults(schema: Mapping[str, Any]) -> Draft202012Validator:
     """Draft 2020-12 validator that fills ``default`` values while validating."""
     validate_properties = Draft202012Validator.VALIDATORS["properties"]
 
-    def set_defaults(validator, properties, instance, sub_schema):  # noqa: ANN001 - jsonschema hook
+    def set_defaults(validator, properties, instance, sub_schema):
         if isinstance(instance, dict):
             for name, prop in properties.items():
                 if "default" in prop:

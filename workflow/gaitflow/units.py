@@ -8,7 +8,7 @@ __all__ = ["coordinate_units", "force_sharing_frame_units", "gait_2d_units", "ge
            "iteration_units", "solution_units"]
 
 
-def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict[str, str]:  # noqa: ANN001 - OsimModel
+def solution_units(table_columns: list[str], model, *, other: str = "1") -> dict[str, str]:
     """Units of a solution table's columns: time (s); coordinates (rad or m) with their speed,
     acceleration and jerk, actuator controls (1) and residuals (N or N m); ground reactions
     ``grf_<side>.f*`` (N), ``.m*``/``.t*`` (N m), ``.p*`` (m); ``*_force`` (N) and ``*_moment``
@@ -46,7 +46,7 @@ def grf_units(table_columns: list[str]) -> dict[str, str]:
     return {c: _grf_unit(c.rsplit(".", 1)[-1]) for c in table_columns if c != "time"}
 
 
-def coordinate_units(model, names: list[str] | None = None) -> dict[str, str]:  # noqa: ANN001 - OsimModel
+def coordinate_units(model, names: list[str] | None = None) -> dict[str, str]:
     """Coordinate -> "m" (translational) or "rad"; ``names`` default: the model's independent ones."""
     names = list(model.independent) if names is None else names
     return {n: ("m" if model.coordinates[n].motion_type == "translational" else "rad") for n in names}

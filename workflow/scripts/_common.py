@@ -5,8 +5,8 @@ from __future__ import annotations
 import logging
 import os
 import sys
+from collections.abc import Iterator
 from contextlib import contextmanager
-from typing import Iterator
 
 # Parallelism comes from Snakemake jobs, never from BLAS threads inside a job.
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
@@ -14,7 +14,7 @@ for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
 
 
 @contextmanager
-def rule_logging(snakemake) -> Iterator[logging.Logger]:  # noqa: ANN001 - the Snakemake script object
+def rule_logging(snakemake) -> Iterator[logging.Logger]:
     """Log to the rule's ``log:`` file; an exception is logged with its message, then re-raised."""
     log_path = snakemake.log[0] if len(snakemake.log) else None
     handlers: list[logging.Handler] = [logging.StreamHandler(sys.stderr)]

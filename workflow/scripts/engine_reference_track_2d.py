@@ -6,7 +6,7 @@ from gaitflow.io import write_parquet
 from gaitflow.studies.engine_reference.stages import run_track_2d
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         inp = snakemake.input
         out = run_track_2d(inp.model, inp.coordinates, inp.grf, inp.loads, snakemake.params.settings)

@@ -6,7 +6,7 @@ from gaitflow.io import atomic_path
 from gaitflow.studies.force_sharing.counterexample import plot_counterexample, run_counterexample
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         table, curve = run_counterexample(resolution=int(snakemake.params.settings["counterexample"]["resolution"]))
         with atomic_path(snakemake.output.table) as tmp:

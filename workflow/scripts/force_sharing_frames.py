@@ -6,7 +6,7 @@ from gaitflow.io import write_parquet
 from gaitflow.studies.force_sharing.stages import run_frames
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         inp = snakemake.input
         out = run_frames(inp.geometry, inp.id, inp.ik, inp.events, inp.muscles, inp.surrogates, inp.cycles,

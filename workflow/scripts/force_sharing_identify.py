@@ -6,7 +6,7 @@ from gaitflow.io import write_parquet
 from gaitflow.studies.force_sharing.stages import run_identify
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         w = snakemake.wildcards
         weights, predictions = run_identify(snakemake.input.frames, snakemake.input.reference, w.reference, w.phase,

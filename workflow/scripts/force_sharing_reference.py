@@ -7,7 +7,7 @@ from gaitflow.io import write_parquet
 from gaitflow.studies.force_sharing.stages import run_reference_forces
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         measured = snakemake.input.get("measured") if hasattr(snakemake.input, "measured") else None
         out = run_reference_forces(snakemake.input.frames, snakemake.params.settings, measured=measured)

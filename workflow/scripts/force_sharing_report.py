@@ -2,15 +2,14 @@
 
 from pathlib import Path
 
-from _common import rule_logging
-
 import pandas as pd
+from _common import rule_logging
 
 from gaitflow.io import read_parquet
 from gaitflow.studies.force_sharing.report import write_report
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         frames, meta = read_parquet(snakemake.input.frames)
         predictions: dict[str, list[pd.DataFrame]] = {}

@@ -6,7 +6,7 @@ from gaitflow.io import write_parquet
 from gaitflow.kinematics.stages import run_inverse_dynamics
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         forces, residuals = run_inverse_dynamics(snakemake.input.ik, snakemake.input.trial, snakemake.input.model,
                                                  snakemake.params.settings)

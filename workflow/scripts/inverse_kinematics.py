@@ -6,7 +6,7 @@ from gaitflow.io import write_parquet
 from gaitflow.kinematics.stages import run_inverse_kinematics
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         tasks = snakemake.input.tasks[0] if len(snakemake.input.tasks) else None
         out = run_inverse_kinematics(snakemake.input.trial, snakemake.input.model, snakemake.params.settings, tasks)

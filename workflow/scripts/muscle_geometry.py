@@ -5,7 +5,7 @@ from _common import rule_logging
 from gaitflow.muscles.stages import run_muscle_geometry, write_muscle_geometry
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         result = run_muscle_geometry(snakemake.input.model, snakemake.input.muscles, snakemake.input.ik,
                                      snakemake.params.settings)

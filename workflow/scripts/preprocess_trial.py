@@ -5,7 +5,7 @@ from _common import rule_logging
 from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         subject = snakemake.params.subject
         result = preprocess_trial(subject, snakemake.params.settings, base_dir=".")

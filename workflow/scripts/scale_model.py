@@ -5,7 +5,7 @@ from _common import rule_logging
 from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         result = build_subject_model(snakemake.params.subject, snakemake.params.settings, base_dir=".")
         write_subject_model(result, snakemake.output.model, snakemake.output.muscles, snakemake.output.parameters)

@@ -11,7 +11,7 @@ from gaitflow.model.osim import load_model
 from gaitflow.studies.tracking_formulations.crutches import make_crutch_trial
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         inp, params, out = snakemake.input, snakemake.params, snakemake.output
         trial, trial_meta = read_parquet(inp.trial)

@@ -11,7 +11,7 @@ from gaitflow.studies.tracking_formulations import formulations as F
 from gaitflow.studies.tracking_formulations.crutches import crutch_reference, prepare_model
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         inp, params = snakemake.input, snakemake.params
         settings = params.settings

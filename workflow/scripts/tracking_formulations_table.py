@@ -10,7 +10,7 @@ from gaitflow.io.tables import write_markdown_table
 from gaitflow.studies.tracking_formulations import report
 
 
-def main(snakemake) -> None:  # noqa: ANN001 - the Snakemake script object
+def main(snakemake) -> None:
     with rule_logging(snakemake) as log:
         out = snakemake.output
         runs = {Path(p).stem: read_parquet(p) for p in snakemake.input.runs}

@@ -28,8 +28,8 @@ import pinocchio as pin
 import pytest
 
 from gaitflow.errors import ModelError
-from tests.models import SHIPPED_MODELS
 from gaitflow.model.osim import load_model, read_osim
+from tests.models import SHIPPED_MODELS
 
 MODELS = SHIPPED_MODELS
 

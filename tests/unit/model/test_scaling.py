@@ -42,6 +42,7 @@ from gaitflow.model.scaling import (
     scale_inertia,
     scale_model,
 )
+from gaitflow.muscles.paths import MovingPathPoint, read_muscle_paths, read_wrap_objects
 from gaitflow.muscles.scaling import (
     HANDSFIELD_2014,
     handsfield_max_isometric_force,
@@ -50,7 +51,6 @@ from gaitflow.muscles.scaling import (
     scale_paths,
     scale_wrap_objects,
 )
-from gaitflow.muscles.paths import MovingPathPoint, read_muscle_paths, read_wrap_objects
 
 DATA = Path(__file__).resolve().parents[3] / "data"
 GAIT1018 = DATA / "opensim_gait10dof18musc/moco/walk_gait1018_subject01.osim"

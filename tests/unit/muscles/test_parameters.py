@@ -107,7 +107,7 @@ def test_bad_numbers_and_files(tmp_path: Path) -> None:
 
 
 @pytest.fixture(scope="module")
-def opensim_parameters(opensim_ref, tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:  # noqa: ANN001
+def opensim_parameters(opensim_ref, tmp_path_factory: pytest.TempPathFactory) -> dict[str, dict]:
     # one interpreter per model: OpenSim registers a file's <defaults> for the whole process, and
     # the synthetic model's template leaves properties out
     synthetic = tmp_path_factory.mktemp("synthetic") / "synthetic.osim"

@@ -343,7 +343,7 @@ N_STATES = {"rajagopal": 40, "moco18": 40, "gait1018": 30, "gait2d": 30, "gait23
 
 
 @pytest.fixture(scope="module")
-def opensim_states(opensim_ref) -> dict[str, list[dict]]:  # noqa: ANN001 - the conftest fixture
+def opensim_states(opensim_ref) -> dict[str, list[dict]]:
     logs_before = set(DATA.rglob("opensim.log"))
     results = {k: opensim_ref("path_states", model=str(MODELS[k]), n=N_STATES[k], seed=7) for k in MODELS}
     assert set(DATA.rglob("opensim.log")) == logs_before, "OpenSim wrote a log file under data/"
@@ -402,7 +402,7 @@ def _synthetic_configs(n: int, seed: int) -> list[dict]:
     return configs
 
 
-def test_synthetic_wraps_match_opensim(opensim_ref) -> None:  # noqa: ANN001 - the conftest fixture
+def test_synthetic_wraps_match_opensim(opensim_ref) -> None:
     """Random cylinders (all quadrants, short/long, one or two PathWraps) and spheres, 1e-9 m.
 
     These cover OpenSim's quadrant and far-side rules beyond the shipped models (measured

@@ -30,7 +30,7 @@ PLATES = {  # plate centre (mm, lab), COP offset (mm), free moment on plate Tz (
 FZ = 700.0
 
 
-def _int_param(c3d, name: str, values) -> None:  # noqa: ANN001 - ezc3d object
+def _int_param(c3d, name: str, values) -> None:
     array = np.asarray(values, dtype=int)
     param = ezc3d.ezc3d.Parameter(name)
     param.set(ezc3d.ezc3d.VecInt([int(v) for v in array.ravel(order="F")]), list(array.shape))

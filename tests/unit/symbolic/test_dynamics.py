@@ -2,15 +2,14 @@
 
 from __future__ import annotations
 
-
 import casadi as ca
 import numpy as np
 import pinocchio as pin
 import pytest
 
-from tests.models import SHIPPED_MODELS
 from gaitflow.model.osim import read_osim
 from gaitflow.symbolic.dynamics import SymbolicModel, center_of_mass, frame_placements, rnea, world_force_to_local
+from tests.models import SHIPPED_MODELS
 
 MODELS = SHIPPED_MODELS
 

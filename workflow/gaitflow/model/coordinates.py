@@ -24,8 +24,8 @@ import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-from gaitflow.io.files import parse_xml
 from gaitflow.errors import DataError, ModelError
+from gaitflow.io.files import parse_xml
 
 __all__ = ["read_coordinate_motion_types"]
 

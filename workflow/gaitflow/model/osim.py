@@ -762,7 +762,7 @@ class _Parser:
             markers[name] = Marker(name, body, location.tolist(), _bool(element.find("fixed")))
         return markers
 
-    def _iter_all(self, tag: str):  # noqa: ANN202
+    def _iter_all(self, tag: str):
         """Elements ``tag`` of the model and of the extra files (e.g. a ContactGeometrySet file)."""
         for root in (self.root, *self.extra_roots):
             yield from root.iter(tag)

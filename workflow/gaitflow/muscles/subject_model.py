@@ -23,7 +23,12 @@ import pandas as pd
 
 from gaitflow.io import read_trc, write_parquet
 from gaitflow.model.osim import OsimModel, read_osim
-from gaitflow.model.scaling import anthropometric_scale_factors, measurement_scale_factors, read_scale_setup, scale_model
+from gaitflow.model.scaling import (
+    anthropometric_scale_factors,
+    measurement_scale_factors,
+    read_scale_setup,
+    scale_model,
+)
 from gaitflow.muscles.parameters import UNITS as MUSCLE_PARAMETER_UNITS
 from gaitflow.muscles.parameters import read_muscle_parameters
 from gaitflow.muscles.paths import read_muscle_paths

@@ -33,7 +33,6 @@ from gaitflow.io import (
     write_parquet,
 )
 from gaitflow.model.coordinates import read_coordinate_motion_types
-from gaitflow.stages import stage_metadata
 from gaitflow.signal import (
     detect_gait_events,
     events_frame,
@@ -44,6 +43,7 @@ from gaitflow.signal import (
     resample_frame,
     uniform_time,
 )
+from gaitflow.stages import stage_metadata
 from gaitflow.units import grf_units
 
 __all__ = ["PreprocessedTrial", "preprocess_trial", "write_preprocessed"]

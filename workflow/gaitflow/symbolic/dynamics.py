@@ -33,7 +33,7 @@ __all__ = ["SymbolicModel", "center_of_mass", "frame_placements", "joint_placeme
 Vec = ca.SX | ca.MX
 
 
-def _axis_angle(axis: np.ndarray, angle):  # noqa: ANN001, ANN202
+def _axis_angle(axis: np.ndarray, angle):
     k = ca.DM(_np_skew(axis))
     return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
 
@@ -50,19 +50,19 @@ class _SE3:
     def __mul__(self, other: _SE3) -> _SE3:
         return _SE3(self.rotation @ other.rotation, self.translation + self.rotation @ other.translation)
 
-    def act_inv_motion(self, v, w):  # noqa: ANN001, ANN201
+    def act_inv_motion(self, v, w):
         rt = self.rotation.T
         return rt @ (v - ca.cross(self.translation, w)), rt @ w
 
-    def act_force(self, f, n):  # noqa: ANN001, ANN201
+    def act_force(self, f, n):
         rf = self.rotation @ f
         return rf, self.rotation @ n + ca.cross(self.translation, rf)
 
-    def act_inv_force(self, f, n):  # noqa: ANN001, ANN201
+    def act_inv_force(self, f, n):
         rt = self.rotation.T
         return rt @ f, rt @ (n - ca.cross(self.translation, f))
 
-    def act_point(self, p):  # noqa: ANN001, ANN201
+    def act_point(self, p):
         return self.translation + self.rotation @ p
 
 
@@ -70,7 +70,7 @@ def _const(m: pin.SE3) -> _SE3:
     return _SE3(ca.DM(m.rotation), ca.DM(m.translation))
 
 
-def _joint(jm, name: str):  # noqa: ANN001, ANN202
+def _joint(jm, name: str):
     """(kind, axis) of a one-DoF joint model."""
     short = jm.shortname()
     fixed = {"JointModelRX": ("revolute", (1, 0, 0)), "JointModelRY": ("revolute", (0, 1, 0)),
@@ -86,7 +86,7 @@ def _joint(jm, name: str):  # noqa: ANN001, ANN202
     raise ModelError(f"joint {name!r} of type {short} is not supported by the symbolic dynamics generator")
 
 
-def _joint_motion(kind: str, axis: np.ndarray, q) -> _SE3:  # noqa: ANN001
+def _joint_motion(kind: str, axis: np.ndarray, q) -> _SE3:
     if kind == "revolute":
         return _SE3(_axis_angle(axis, q), ca.DM.zeros(3))
     return _SE3(ca.DM.eye(3), ca.DM(axis) * q)
@@ -116,7 +116,7 @@ def frame_placements(model: pin.Model, q: Vec, frames: Sequence[str] | None = No
     return out
 
 
-def center_of_mass(model: pin.Model, q: Vec):  # noqa: ANN201
+def center_of_mass(model: pin.Model, q: Vec):
     """Centre of mass in ground (m) at q."""
     omi = joint_placements(model, q)
     total = 0.0
@@ -130,7 +130,7 @@ def center_of_mass(model: pin.Model, q: Vec):  # noqa: ANN201
     return weighted / total
 
 
-def world_force_to_local(placement: _SE3, force, point, torque=None):  # noqa: ANN001, ANN201
+def world_force_to_local(placement: _SE3, force, point, torque=None):
     """Spatial force (linear, angular) in a joint's local frame of a force F (N) at ``point`` (m) plus
     a free torque T (N m), all in ground: the wrench about the ground origin moved to the joint."""
     moment = ca.cross(point, force) + (0 if torque is None else torque)
@@ -166,7 +166,7 @@ def rnea(model: pin.Model, q: Vec, v: Vec, a: Vec,
         inertia = model.inertias[i]
         m, c, ic = inertia.mass, ca.DM(inertia.lever), ca.DM(inertia.inertia)
 
-        def apply(lin, ang):  # noqa: ANN001, ANN202 - spatial inertia times a motion
+        def apply(lin, ang):
             f = m * (lin - ca.cross(c, ang))
             return f, ic @ ang + ca.cross(c, f)
 
@@ -198,7 +198,7 @@ class SymbolicModel:
     """CasADi functions of an :class:`~gaitflow.model.osim.OsimModel` in its independent
     coordinates q (rad, m): the coordinate map, inverse dynamics, frame positions, COM."""
 
-    def __init__(self, model) -> None:  # noqa: ANN001 - OsimModel (import cycle)
+    def __init__(self, model) -> None:
         self.model = model
         self.pin = model.pin_model
         self.nq = len(model.independent)

@@ -11,9 +11,9 @@ import pytest
 
 from gaitflow.errors import DataError, ModelError
 from gaitflow.io import write_parquet
+from gaitflow.muscles.degroote import MuscleSet, force_bounds
 from gaitflow.studies.force_sharing.frames import frame_data, frames_table
 from gaitflow.studies.force_sharing.stiffness import joint_stiffness
-from gaitflow.muscles.degroote import MuscleSet, force_bounds
 
 COEF = {"m1": (0.30, -0.04, 0.010), "m2": (0.28, 0.03, -0.008)}  # l(q) = c0 + c1 q + c2 q^2 (m)
 SETTINGS = {"coordinates": ["q1"], "side": "r", "n_points": 11, "percent_step": 10, "max_cycles": None,

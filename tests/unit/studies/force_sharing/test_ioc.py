@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 from gaitflow.ioc.bilevel import bilevel, project_simplex, simplex_grid
-from gaitflow.studies.force_sharing.counterexample import counterexample_problem
 from gaitflow.ioc.inverse_kkt import inverse_kkt, kkt_residual, simplex_lstsq
-from gaitflow.studies.force_sharing.objectives import candidate_objectives, normalised, objective_scales
+from gaitflow.studies.force_sharing.counterexample import counterexample_problem
 from gaitflow.studies.force_sharing.direct import DirectSolver
+from gaitflow.studies.force_sharing.objectives import candidate_objectives, normalised, objective_scales
 from gaitflow.studies.force_sharing.synthetic import perturb, weight_vector
 from tests.unit.studies.force_sharing._data import random_frames
 

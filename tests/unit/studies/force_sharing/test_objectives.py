@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from gaitflow.errors import DataError
-from gaitflow.studies.force_sharing.objectives import candidate_objectives, evaluate_terms, normalised, objective_scales
 from gaitflow.studies.force_sharing.direct import DirectSolver, feasible_frames
+from gaitflow.studies.force_sharing.objectives import candidate_objectives, evaluate_terms, normalised, objective_scales
 from gaitflow.studies.force_sharing.synthetic import weight_vector
 from tests.unit.studies.force_sharing._data import random_frames
 

@@ -20,8 +20,8 @@ from gaitflow.units import solution_units
 __all__ = ["run_predict_2d", "run_track_2d", "run_track_3d"]
 
 
-def _solve_tracking(problem, reference: Mapping[str, np.ndarray], settings: Mapping[str, Any],  # noqa: ANN001
-                    build_s: float, pelvis_residual_max) -> tuple[Any, dict[str, Any]]:  # noqa: ANN001
+def _solve_tracking(problem, reference: Mapping[str, np.ndarray], settings: Mapping[str, Any],
+                    build_s: float, pelvis_residual_max) -> tuple[Any, dict[str, Any]]:
     """Solve a built tracking problem from the reference guess: its table and the solver report
     with the build time, the largest pelvis residual and the coordinate RMS errors (rad, m)."""
     solution = problem.ocp.solve(problem.parameters(reference, dict(settings["weights"])), problem.guess(reference))

@@ -23,8 +23,8 @@ import pandas as pd
 
 from gaitflow.ioc.bilevel import bilevel
 from gaitflow.ioc.inverse_kkt import inverse_kkt, kkt_residual
-from gaitflow.studies.force_sharing.objectives import FrameData, Term
 from gaitflow.studies.force_sharing.direct import DirectSolver
+from gaitflow.studies.force_sharing.objectives import FrameData, Term
 
 __all__ = ["counterexample_problem", "run_counterexample", "plot_counterexample", "COLUMNS"]
 

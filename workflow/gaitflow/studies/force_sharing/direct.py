@@ -40,9 +40,9 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from gaitflow.errors import DataError
+from gaitflow.ocp.transcription import SolveReport
 from gaitflow.studies.force_sharing.batched import BatchedIPM, IPMResult
 from gaitflow.studies.force_sharing.objectives import FrameData, Term
-from gaitflow.ocp.transcription import SolveReport
 
 __all__ = ["DirectSolver", "DirectSolution", "feasible_frames", "DEFAULT_IPOPT", "METHODS"]
 

@@ -22,11 +22,11 @@ import pandas as pd
 
 from gaitflow.errors import DataError, ModelError
 from gaitflow.io import read_parquet
-from gaitflow.studies.force_sharing.objectives import MUSCLE_DENSITY_KG_M3, FrameData
 from gaitflow.muscles.degroote import MuscleSet, force_bounds
 from gaitflow.muscles.surrogates import MultivariatePolynomial
 from gaitflow.signal.cycles import gait_cycles, normalise_cycles
 from gaitflow.signal.events import GaitEvent
+from gaitflow.studies.force_sharing.objectives import MUSCLE_DENSITY_KG_M3, FrameData
 
 __all__ = ["frames_table", "frame_data", "muscle_constants"]
 

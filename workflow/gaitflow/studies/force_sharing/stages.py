@@ -28,11 +28,17 @@ from gaitflow.errors import DataError
 from gaitflow.io import read_parquet
 from gaitflow.ioc.bilevel import bilevel, evaluate_grid, simplex_grid
 from gaitflow.ioc.inverse_kkt import inverse_kkt, kkt_residual
-from gaitflow.studies.force_sharing.objectives import OBJECTIVE_NAMES, FrameData, candidate_objectives, normalised, objective_scales
+from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.studies.force_sharing.direct import DirectSolver, feasible_frames
 from gaitflow.studies.force_sharing.frames import frame_data, frames_table
+from gaitflow.studies.force_sharing.objectives import (
+    OBJECTIVE_NAMES,
+    FrameData,
+    candidate_objectives,
+    normalised,
+    objective_scales,
+)
 from gaitflow.studies.force_sharing.synthetic import SYNTHETIC_LABEL, perturb, weight_vector
-from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.units import force_sharing_frame_units
 
 __all__ = ["run_frames", "run_reference_forces", "run_identify", "PHASES", "WEIGHT_COLUMNS"]
