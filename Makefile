@@ -31,10 +31,14 @@ run: setup
 	$(BIN)/snakemake --profile profiles/default --cores $(CORES)
 
 # Lint: ruff (configured in pyproject.toml) over the Python code, then Snakemake's linter over
-# the Snakefile and rules/.
+# the Snakefile and rules/. `snakemake --lint` exits 1 on the one accepted lint (no conda
+# environment or container per rule: none could be shown to build here), so it runs through
+# tests/rules/test_lint.py, which accepts exactly that lint and fails on any other.
+# RUFF_ARGS passes extra options to ruff, e.g. RUFF_ARGS="--extend-exclude path/to/file.py".
+RUFF_ARGS ?=
 lint: setup-test
-	$(BIN)/ruff check
-	$(BIN)/snakemake --lint
+	$(BIN)/ruff check $(RUFF_ARGS)
+	$(BIN)/python -m pytest -q tests/rules/test_lint.py
 
 # `make test` = set-up, lint, then the test suite; `make pytest` runs the test suite alone.
 # Two workers, a test file per worker at a time (module fixtures such as the caching tests'

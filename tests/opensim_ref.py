@@ -458,7 +458,7 @@ def smooth_contact_constructed(seed: int, n: int, parameters: dict, radius: floa
     names = [cs.get(i).getName() for i in range(cs.getSize())]
     out = []
     for _ in range(n):
-        for i, name in enumerate(names):
+        for i in range(len(names)):
             c = cs.get(i)
             c.setValue(state, float(rng.uniform(-1.0, 1.0)), False)
             c.setSpeedValue(state, float(rng.uniform(-speed_scale, speed_scale)))

@@ -49,8 +49,9 @@ def run_moco(problem: str, n_intervals: int, workdir: Path, timeout: float, gues
             env = dict(os.environ, PYTHONPATH=str(ROOT), OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1")
             proc = subprocess.run(cmd, cwd=workdir, env=env, stdout=fh, stderr=subprocess.STDOUT, timeout=timeout)
         except subprocess.TimeoutExpired:
-            return {"problem": problem, "tool": "moco", "n_intervals": n_intervals, "wall_s": time.perf_counter() - start,
-                    "iterations": None, "objective": None, "status": f"timeout after {timeout:.0f} s"}
+            return {"problem": problem, "tool": "moco", "n_intervals": n_intervals,
+                    "wall_s": time.perf_counter() - start, "iterations": None, "objective": None,
+                    "status": f"timeout after {timeout:.0f} s"}
     record_path = workdir / f"moco_{problem}.json"
     if proc.returncode != 0 or not record_path.exists():
         return {"problem": problem, "tool": "moco", "n_intervals": n_intervals, "wall_s": time.perf_counter() - start,

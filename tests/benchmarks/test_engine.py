@@ -53,7 +53,8 @@ def test_engine_benchmark() -> None:
     out = ROOT / "results/benchmarks"
     out.mkdir(parents=True, exist_ok=True)
     (out / "engine.json").write_text(json.dumps(records, indent=1))
-    lines = ["| problem | nodes | transcription | median s | iterations | status | build s |", "|---|---|---|---|---|---|---|"]
+    lines = ["| problem | nodes | transcription | median s | iterations | status | build s |",
+             "|---|---|---|---|---|---|---|"]
     lines += [f"| {r['problem']} | {r['n_nodes']} | {r['transcription']} | {r['median_s']:.3f} | {r['iterations']} | "
               f"{r['status']} | {r['build_s']:.1f} |" for r in records]
     (out / "engine.md").write_text("\n".join(lines) + "\n")

@@ -15,7 +15,8 @@ ROOT = Path(__file__).resolve().parents[2]
 
 def test_preprocess_speed() -> None:
     config = validate_config(load_yaml(ROOT / "config/config.yaml"), ROOT / "workflow/schemas/config.schema.yaml")
-    sheet = read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml", base_dir=ROOT)
+    sheet = read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml",
+                               base_dir=ROOT)
     rows = []
     for study in ("tracking_formulations", "force_sharing", "adaptive_ioc"):
         for subject in sheet.subjects(study, with_trial=True):
@@ -25,7 +26,8 @@ def test_preprocess_speed() -> None:
             wall = time.perf_counter() - start
             duration = float(result.trial["time"].iloc[-1] - result.trial["time"].iloc[0])
             rows.append({"study": study, "subject": subject, "trial_s": duration, "columns": result.trial.shape[1],
-                         "events": len(result.events), "wall_s": round(wall, 4), "realtime_factor": round(duration / wall, 1)})
+                         "events": len(result.events), "wall_s": round(wall, 4),
+                         "realtime_factor": round(duration / wall, 1)})
     out = ROOT / "results/benchmarks"
     out.mkdir(parents=True, exist_ok=True)
     table = pd.DataFrame(rows)

@@ -35,7 +35,8 @@ def test_every_kind_of_column() -> None:
 
 
 def test_grf_coordinate_and_generalized_force_units() -> None:
-    assert grf_units(["time", "grf_r.fx", "grf_r.py", "grf_l.mz"]) == {"grf_r.fx": "N", "grf_r.py": "m", "grf_l.mz": "N m"}
+    assert grf_units(["time", "grf_r.fx", "grf_r.py", "grf_l.mz"]) == {"grf_r.fx": "N", "grf_r.py": "m",
+                                                                         "grf_l.mz": "N m"}
     assert coordinate_units(MODEL, ["pelvis_tx", "knee_angle_r"]) == {"pelvis_tx": "m", "knee_angle_r": "rad"}
     assert set(coordinate_units(MODEL)) == set(MODEL.independent)
     assert generalized_force_units(["time", "pelvis_tx_force", "hip_flexion_r_moment"]) == {

@@ -20,8 +20,9 @@ def main(snakemake) -> None:
         merged = {ref: pd.concat(parts, ignore_index=True) for ref, parts in predictions.items()}
         out_dir = Path(snakemake.output[0]).parent
         subject = snakemake.wildcards.subject
+        kind = "SYNTHETIC" if snakemake.params.main_reference != "measured" else "measured"
         tables = write_report(out_dir, frames, meta, merged, weights, main_reference=snakemake.params.main_reference,
-                              title=f"{subject} ({'SYNTHETIC' if snakemake.params.main_reference != 'measured' else 'measured'} reference forces)")
+                              title=f"{subject} ({kind} reference forces)")
         log.info("table_weights:\n%s", tables["table_weights"].to_string())
 
 

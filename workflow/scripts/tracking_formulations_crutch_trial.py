@@ -16,8 +16,9 @@ def main(snakemake) -> None:
         inp, params, out = snakemake.input, snakemake.params, snakemake.output
         trial, trial_meta = read_parquet(inp.trial)
         frames = {k: read_parquet(getattr(inp, k))[0] for k in ("events", "ik", "id", "residuals")}
-        result = make_crutch_trial(load_model(inp.model), trial, trial_meta, frames["events"], frames["ik"], frames["id"],
-                                   frames["residuals"], params.settings, params.solver, Path(out.markers).parent)
+        result = make_crutch_trial(load_model(inp.model), trial, trial_meta, frames["events"], frames["ik"],
+                                   frames["id"], frames["residuals"], params.settings, params.solver,
+                                   Path(out.markers).parent)
         write_parquet(out.coordinates, result.table, units=result.units, metadata=result.metadata)
         log.info("crutch trial: %s", result.metadata["solver"])
 

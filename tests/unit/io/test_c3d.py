@@ -92,7 +92,8 @@ def _write_c3d(path: Path, point_units: str = "mm", with_angles: bool = False, m
     c3d["data"]["analogs"] = analogs
 
     c, a, b = CENTRE, A, B
-    corners = np.array([[c[0] + a, c[1] - b, 0], [c[0] - a, c[1] - b, 0], [c[0] - a, c[1] + b, 0], [c[0] + a, c[1] + b, 0]])
+    corners = np.array([[c[0] + a, c[1] - b, 0], [c[0] - a, c[1] - b, 0],
+                        [c[0] - a, c[1] + b, 0], [c[0] + a, c[1] + b, 0]])
     _int_param(c3d, "USED", [1])
     _int_param(c3d, "TYPE", [2])
     _int_param(c3d, "ZERO", [1, 0])

@@ -16,12 +16,18 @@ ALL_XML = sorted(p for p in DATA.rglob("*.xml") if "<ExternalLoads" in p.read_te
 
 # (xml, GRF file it describes, right force identifier, left force identifier)
 PAIRS = [
-    ("opensim_subject01_walk/subject01_walk1_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot", "ground_force_v", "1_ground_force_v"),
-    ("opensim_gait10dof18musc/subject01_walk_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot", "ground_force_v", "1_ground_force_v"),
-    ("opensim_gait10dof18musc/moco/walk_gait1018_subject01_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot", "ground_force_v", "1_ground_force_v"),
-    ("opensim_rajagopal_walk/grf_walk.xml", "opensim_rajagopal_walk/grf_walk.mot", "ground_force_r_v", "ground_force_l_v"),
-    ("opensim_moco_2d_walking/referenceGRF.xml", "opensim_moco_2d_walking/referenceGRF.sto", "ground_force_r_v", "ground_force_l_v"),
-    ("opensim_moco_18musc_walk/subject_walk_armless_external_loads.xml", "opensim_moco_18musc_walk/subject_walk_armless_grfs.mot", "ground_force_r_v", "ground_force_l_v"),
+    ("opensim_subject01_walk/subject01_walk1_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot",
+     "ground_force_v", "1_ground_force_v"),
+    ("opensim_gait10dof18musc/subject01_walk_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot",
+     "ground_force_v", "1_ground_force_v"),
+    ("opensim_gait10dof18musc/moco/walk_gait1018_subject01_grf.xml", "opensim_subject01_walk/subject01_walk1_grf.mot",
+     "ground_force_v", "1_ground_force_v"),
+    ("opensim_rajagopal_walk/grf_walk.xml", "opensim_rajagopal_walk/grf_walk.mot",
+     "ground_force_r_v", "ground_force_l_v"),
+    ("opensim_moco_2d_walking/referenceGRF.xml", "opensim_moco_2d_walking/referenceGRF.sto",
+     "ground_force_r_v", "ground_force_l_v"),
+    ("opensim_moco_18musc_walk/subject_walk_armless_external_loads.xml",
+     "opensim_moco_18musc_walk/subject_walk_armless_grfs.mot", "ground_force_r_v", "ground_force_l_v"),
 ]
 GRF_COLUMNS = [f"grf_{s}.{q}{a}" for s in "rl" for q in "fpm" for a in "xyz"]
 
@@ -153,7 +159,8 @@ def test_error_missing_file(tmp_path: Path) -> None:
 
 def test_error_column_missing_from_grf(tmp_path: Path) -> None:
     xml = tmp_path / "renamed.xml"
-    xml.write_text((DATA / "opensim_rajagopal_walk/grf_walk.xml").read_text().replace("ground_torque_l_", "ground_moment_l_"))
+    original = (DATA / "opensim_rajagopal_walk/grf_walk.xml").read_text()
+    xml.write_text(original.replace("ground_torque_l_", "ground_moment_l_"))
     grf = DATA / "opensim_rajagopal_walk/grf_walk.mot"
     with pytest.raises(DataError) as info:
         ground_reactions(read_external_loads(xml), read_storage(grf))

@@ -81,7 +81,8 @@ def test_header_flavours() -> None:
     assert coords.name == "Coordinates" and coords.header["nColumns"] == "40" and coords.data.shape[1] == 32
     # (d) empty first line, no inDegrees
     emg = read_storage(DATA / "opensim_moco_18musc_walk/emg.sto")
-    assert emg.name is None and emg.header == {"DataType": "double", "version": "3", "OpenSimVersion": "4.3-2021-05-18-bc260d303"}
+    assert emg.name is None
+    assert emg.header == {"DataType": "double", "version": "3", "OpenSimVersion": "4.3-2021-05-18-bc260d303"}
     assert list(emg.data.columns[1:3]) == ["soleus", "gastrocnemius"]
     # (e) CEINMS: only nRows/nColumns, blank line, labels padded with spaces, trailing tabs
     filt = read_storage(DATA / "ceinms_rt_subject06_walk45/walk45/emgFilt.sto")
@@ -243,7 +244,8 @@ def test_error_duplicate_column(tmp_path: Path) -> None:
 
 
 def test_error_duplicate_after_renaming(tmp_path: Path) -> None:
-    path = _write(tmp_path, "dup2.sto", GOOD_HEADER + "time\tknee_angle_r\t/jointset/knee_r/knee_angle_r/value\n0\t1\t2\n")
+    path = _write(tmp_path, "dup2.sto",
+                  GOOD_HEADER + "time\tknee_angle_r\t/jointset/knee_r/knee_angle_r/value\n0\t1\t2\n")
     err = _error(path)
     assert err.line == 7 and "knee_angle_r" in str(err)
     assert read_storage(path, rename_state_paths=False).data.shape == (1, 3)
@@ -277,7 +279,8 @@ def test_write_round_trip_exact(tmp_path: Path) -> None:
     out = tmp_path / "sub" / "coords.sto"
     write_storage(out, source.data, name="Coordinates", header_extra={"source": "coordinates.sto"})
     lines = out.read_text().splitlines()
-    assert lines[:6] == ["Coordinates", "version=1", "nRows=1350", "nColumns=32", "inDegrees=no", "source=coordinates.sto"]
+    assert lines[:6] == ["Coordinates", "version=1", "nRows=1350", "nColumns=32", "inDegrees=no",
+                         "source=coordinates.sto"]
     assert lines[6] == "endheader" and lines[7].split("\t")[:2] == ["time", "pelvis_tilt"]
     back = read_storage(out)
     pd.testing.assert_frame_equal(back.data, source.data)  # repr precision: exact

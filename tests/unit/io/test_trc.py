@@ -18,7 +18,8 @@ STATIC = DATA / "opensim_subject01_walk/subject01_static.trc"
 RAJAGOPAL = DATA / "opensim_rajagopal_walk/markers_walk.trc"
 
 
-def _trc(names: list[str], rows: list[str], units: str = "mm", rate: str = "100", num_markers: int | None = None) -> str:
+def _trc(names: list[str], rows: list[str], units: str = "mm", rate: str = "100",
+         num_markers: int | None = None) -> str:
     """A small TRC text with the standard 5-line header and a blank line 6."""
     n_markers = len(names) if num_markers is None else num_markers
     return "\n".join(
@@ -45,7 +46,8 @@ def test_subject01_walk_spot_values() -> None:
     m = read_trc(WALK)
     assert (m.n_frames, len(m.names), m.rate_hz, m.units_in_file) == (151, 41, 60.0, "mm")
     assert m.positions.shape == (151, 41, 3)
-    np.testing.assert_allclose(m.positions[0, m.names.index("R.ASIS")], [0.61724762, 1.05527502, 0.17078198], rtol=1e-15)
+    np.testing.assert_allclose(m.positions[0, m.names.index("R.ASIS")], [0.61724762, 1.05527502, 0.17078198],
+                               rtol=1e-15)
     assert m.time[1] == 1 / 60  # rebuilt from DataRate (the file prints 0.017)
     assert m.time[0] == 0.0 and m.time[-1] == pytest.approx(2.5, abs=1e-12)
     assert m.header["NumMarkers"] == "41" and m.source == WALK
@@ -107,7 +109,8 @@ def test_num_markers_mismatch_trusts_line_4(tmp_path: Path) -> None:
 
 
 def test_space_separated_header_line_1(tmp_path: Path) -> None:
-    text = _trc(["A"], ["1\t0.5\t1\t2\t3", "2\t0.51\t1\t2\t3"]).replace("PathFileType\t4\t(X/Y/Z)\t", "PathFileType  4\t(X/Y/Z) ")
+    text = _trc(["A"], ["1\t0.5\t1\t2\t3", "2\t0.51\t1\t2\t3"])
+    text = text.replace("PathFileType\t4\t(X/Y/Z)\t", "PathFileType  4\t(X/Y/Z) ")
     m = read_trc(_write(tmp_path, "s.trc", text))
     assert m.time[0] == 0.5 and m.time[1] == 0.5 + 1 / 100
 
@@ -132,7 +135,8 @@ def test_error_no_data(tmp_path: Path) -> None:
 
 
 def test_error_non_numeric(tmp_path: Path) -> None:
-    err = _error(_write(tmp_path, "bad.trc", _trc(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6", "2\t0.01\t1\t2\t3\t4\tfive\t6"])))
+    text = _trc(["A", "B"], ["1\t0\t1\t2\t3\t4\t5\t6", "2\t0.01\t1\t2\t3\t4\tfive\t6"])
+    err = _error(_write(tmp_path, "bad.trc", text))
     assert (err.line, err.column) == (8, 7) and "'five'" in str(err) and "B.y" in str(err)
     assert "bad.trc:8:7" in str(err)
 

@@ -526,7 +526,8 @@ def test_inertia_rules_by_hand() -> None:
     inertia = [0.1, 0.02, 0.09, 0.001, -0.002, 0.003]
     # equal factors: times s^2 (and the mass factor when masses scale)
     np.testing.assert_allclose(scale_inertia(inertia, 5.0, 5.0, (1.1, 1.1, 1.1), False), np.array(inertia) * 1.21)
-    np.testing.assert_allclose(scale_inertia(inertia, 5.0, 5.0 * 1.331, (1.1,) * 3, True), np.array(inertia) * 1.21 * 1.331)
+    np.testing.assert_allclose(scale_inertia(inertia, 5.0, 5.0 * 1.331, (1.1,) * 3, True),
+                               np.array(inertia) * 1.21 * 1.331)
     # unequal: a cylinder along y (smallest moment), radius^2 = 2 Iyy / m, length from Ixx
     s, m = (1.05, 0.95, 1.1), 5.0
     r2 = 2 * 0.02 / m

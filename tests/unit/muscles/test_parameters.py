@@ -52,7 +52,8 @@ def test_spot_values() -> None:
     assert (row["max_contraction_velocity"], row["activation_time_constant"], row["deactivation_time_constant"]) == (
         10.0, 0.01, 0.04)
     gait2d = read_muscle_parameters(_paths.GAIT2D).set_index("muscle")
-    assert (gait2d.loc["hamstrings_r", "activation_time_constant"], gait2d.loc["hamstrings_r", "deactivation_time_constant"]) == (0.015, 0.06)
+    hamstrings = gait2d.loc["hamstrings_r"]
+    assert (hamstrings["activation_time_constant"], hamstrings["deactivation_time_constant"]) == (0.015, 0.06)
 
 
 _SYNTHETIC = """<?xml version="1.0" encoding="UTF-8" ?>

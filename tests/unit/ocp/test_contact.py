@@ -94,10 +94,12 @@ def test_read_smooth_contacts_defaults_and_errors(tmp_path: Path) -> None:
             "<socket_half_space>/contactgeometryset/floor</socket_half_space>{}</SmoothSphereHalfSpaceForce>")
     contacts = read_smooth_contacts(_write_model(tmp_path, bare.format("<stiffness>5e5</stiffness>")))
     assert contacts["c"].parameters == SmoothContactParameters(5e5, 0.0, 0.0, 0.0, 0.0, 0.01, 1e-5, 300.0, 50.0)
-    cf = read_smooth_contacts(_write_model(tmp_path, bare.format("<constant_contact_force>2e-5</constant_contact_force>")))
+    cf = read_smooth_contacts(
+        _write_model(tmp_path, bare.format("<constant_contact_force>2e-5</constant_contact_force>")))
     assert cf["c"].parameters.derivative_smoothing == 2e-5
     with pytest.warns(UserWarning, match="ignored as in OpenSim 4.6"):
-        legacy = read_smooth_contacts(_write_model(tmp_path, bare.format("<derivative_smoothing>1e-3</derivative_smoothing>")))
+        legacy = read_smooth_contacts(
+            _write_model(tmp_path, bare.format("<derivative_smoothing>1e-3</derivative_smoothing>")))
     assert legacy["c"].parameters.derivative_smoothing == 1e-5
     assert read_smooth_contacts(_write_model(tmp_path, bare.format("<appliesForce>false</appliesForce>"))) == {}
     unknown = bare.replace("/ball<", "/toe_r<").format("")
@@ -140,11 +142,12 @@ CASES = {
     "rajagopal": ("smooth_contact_forces", {"model": str(RAJAGOPAL), "seed": 12, "n": 25,
                                             "extra_files": [str(p) for p in RAJAGOPAL_EXTRA]}),
     "constructed": ("smooth_contact_constructed", {
-        "seed": 13, "n": 40, "speed_scale": 0.3, "parameters": CONSTRUCTED, "radius": 0.03, "sphere_location": [0.01, 0.02, -0.03],
-        "half_space_location": [0.1, -0.05, 0.2], "half_space_orientation": [0.4, -0.7, 1.1]}),
+        "seed": 13, "n": 40, "speed_scale": 0.3, "parameters": CONSTRUCTED, "radius": 0.03,
+        "sphere_location": [0.01, 0.02, -0.03], "half_space_location": [0.1, -0.05, 0.2],
+        "half_space_orientation": [0.4, -0.7, 1.1]}),
     "constructed_undamped": ("smooth_contact_constructed", {
-        "seed": 14, "n": 20, "speed_scale": 0.3, "parameters": {**CONSTRUCTED, "dissipation": 0.0, "static_friction": 0.7,
-                                            "dynamic_friction": 0.7},
+        "seed": 14, "n": 20, "speed_scale": 0.3,
+        "parameters": {**CONSTRUCTED, "dissipation": 0.0, "static_friction": 0.7, "dynamic_friction": 0.7},
         "radius": 0.05, "sphere_location": [0.0, 0.0, 0.0], "half_space_location": [0.0, 0.0, 0.0],
         "half_space_orientation": [0.0, 0.0, -np.pi / 2]}),
 }

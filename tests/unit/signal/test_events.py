@@ -96,11 +96,8 @@ def test_events_frame_is_sorted_by_time() -> None:
 
 
 def _read_mot(path: Path) -> pd.DataFrame:
-    with path.open() as fh:
-        for n, line in enumerate(fh, start=1):
-            if line.strip() == "endheader":
-                break
-    return pd.read_csv(path, sep="\t", skiprows=n)
+    header = [line.strip() for line in path.read_text().splitlines()]
+    return pd.read_csv(path, sep="\t", skiprows=header.index("endheader") + 1)
 
 
 def test_rajagopal_walk_events_are_plausible() -> None:

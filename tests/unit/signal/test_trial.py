@@ -24,7 +24,8 @@ def settings() -> dict:
 
 @pytest.fixture(scope="module")
 def sheet():
-    return read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml", base_dir=ROOT)
+    return read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml",
+                              base_dir=ROOT)
 
 
 def _raw_table(path: Path) -> pd.DataFrame:

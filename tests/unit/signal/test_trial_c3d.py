@@ -62,7 +62,8 @@ def _write_walk(path: Path) -> None:
         analogs[0, 6 * (k - 1) : 6 * k, on[0] : on[-1] + 1] = np.concatenate([force, moment])[:, None]
         a, b = 200.0, 300.0
         c = centre
-        corners.append([[c[0] + a, c[1] + b, 0], [c[0] - a, c[1] + b, 0], [c[0] - a, c[1] - b, 0], [c[0] + a, c[1] - b, 0]])
+        corners.append([[c[0] + a, c[1] + b, 0], [c[0] - a, c[1] + b, 0],
+                        [c[0] - a, c[1] - b, 0], [c[0] + a, c[1] - b, 0]])
     c3d["parameters"]["ANALOG"]["RATE"]["value"] = [ANALOG_RATE]
     c3d["parameters"]["ANALOG"]["LABELS"]["value"] = tuple(
         f"{q}{k}" for k in (1, 2) for q in ("Fx", "Fy", "Fz", "Mx", "My", "Mz")

@@ -2,8 +2,9 @@
 
     w* = argmin_{w in simplex} L(w),  L(w) = sum_{cycles, frames} || f_data - f*(w) ||^2
 
-with f*(w) the solution of the direct problem (any :class:`gaitflow.ioc.protocols.WeightedSolver`; in the force_sharing study all
-frames in one solve). Max-bilevel maximises L instead (the worst retrievable objective).
+with f*(w) the solution of the direct problem (any :class:`gaitflow.ioc.protocols.WeightedSolver`;
+in the force_sharing study all frames in one solve). Max-bilevel maximises L instead (the worst
+retrievable objective).
 
 - Global phase: a regular grid on the K-simplex (:func:`simplex_grid`: all w = n / resolution
   with integer n >= 0 summing to ``resolution``; C(resolution + K - 1, K - 1) points), each point
@@ -30,7 +31,8 @@ from gaitflow.ioc.inverse_kkt import simplex_lstsq
 from gaitflow.ioc.protocols import WeightedSolution as DirectSolution
 from gaitflow.ioc.protocols import WeightedSolver as DirectSolver
 
-__all__ = ["simplex_grid", "project_simplex", "BilevelResult", "GridEvaluation", "evaluate_grid", "bilevel", "outer_loss"]
+__all__ = ["simplex_grid", "project_simplex", "BilevelResult", "GridEvaluation", "evaluate_grid", "bilevel",
+           "outer_loss"]
 
 
 def simplex_grid(k: int, resolution: int) -> np.ndarray:
@@ -80,7 +82,8 @@ def _local_min(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: Direct
     loss = outer_loss(ref, sol)
     it = 0
     damping = 0.0
-    for it in range(1, max_iter + 1):
+    for _ in range(max_iter):
+        it += 1
         jac = solver.sensitivity(w, sol)
         resid = (ref - sol.forces).ravel()
         q, r = np.linalg.qr(jac)  # ||J v - c|| = ||R v - Q^T c|| + const: a K x K problem
@@ -126,7 +129,8 @@ def _local_max(solver: DirectSolver, ref: np.ndarray, w: np.ndarray, sol: Direct
     loss = outer_loss(ref, sol)
     it = 0
     alpha = None
-    for it in range(1, max_iter + 1):
+    for _ in range(max_iter):
+        it += 1
         jac = solver.sensitivity(w, sol)
         grad = -2.0 * jac.T @ (ref - sol.forces).ravel()
         if alpha is None:
@@ -165,7 +169,8 @@ class GridEvaluation:
         return self.solutions[int(hits[0])] if len(hits) else None
 
 
-def evaluate_grid(solver: DirectSolver, reference: np.ndarray, grid: np.ndarray, batch_size: int = 50) -> GridEvaluation:
+def evaluate_grid(solver: DirectSolver, reference: np.ndarray, grid: np.ndarray,
+                  batch_size: int = 50) -> GridEvaluation:
     """One direct solve per grid point, warm-started along each batch of consecutive points."""
     ref = np.asarray(reference, dtype=float)
     start = time.perf_counter()
@@ -211,8 +216,8 @@ def bilevel(solver: DirectSolver, reference: np.ndarray, *, resolution: int = 2,
             best = (loss, w, sol)
     if best is None:
         raise SolverError(f"bilevel: every one of the {len(grid)} grid solves failed (status of the last: see the log)")
-    report = {"grid_points": int(len(grid)), "grid_failed": evaluation.failed, "grid_wall_time_s": evaluation.wall_time_s,
-              "wall_time_s": time.perf_counter() - start_time, "resolution": resolution, "n_starts": len(ranked),
-              "status": best[2].status}
+    report = {"grid_points": int(len(grid)), "grid_failed": evaluation.failed,
+              "grid_wall_time_s": evaluation.wall_time_s, "wall_time_s": time.perf_counter() - start_time,
+              "resolution": resolution, "n_starts": len(ranked), "status": best[2].status}
     return BilevelResult(weights=best[1], loss=best[0], solution=best[2], maximise=maximise, grid=grid,
                          grid_loss=losses, starts=starts, report=report)

@@ -102,7 +102,10 @@ def inverse_dynamics(
             if body not in model.body_placements:
                 raise DataError(f"external load {prefix!r} is applied to {body!r}, which the model does not have",
                                 key=prefix)
-            cols = lambda k: loads[[f"{prefix}.{k}{a}" for a in "xyz"]].to_numpy(dtype=float)  # noqa: E731
+
+            def cols(k: str, prefix: str = prefix) -> np.ndarray:
+                return loads[[f"{prefix}.{k}{a}" for a in "xyz"]].to_numpy(dtype=float)
+
             force, point, torque = cols("f"), cols("p"), cols("m")
             moment = np.cross(point, force) + torque  # about the ground origin
             wrenches.append((model.body_placements[body][0], force, moment))

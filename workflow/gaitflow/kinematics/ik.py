@@ -148,7 +148,8 @@ def inverse_kinematics(
             raise DataError(f"frame {f} (t={time[f]:.4f} s) has no tracked marker")
         ids, ws, tgt = frame_ids[valid], w_sqrt[valid], target[valid]
 
-        def residual(qi: np.ndarray) -> np.ndarray:
+        # ids, tgt, ws bound per frame (least_squares calls these only within this iteration)
+        def residual(qi: np.ndarray, ids=ids, tgt=tgt, ws=ws) -> np.ndarray:
             pin.framesForwardKinematics(pm, data, model.q_pin(qi))
             pos = np.array([data.oMf[i].translation for i in ids])
             r = ((pos - tgt) * ws[:, None]).ravel()
@@ -156,7 +157,7 @@ def inverse_kinematics(
                 r = np.concatenate([r, [s * (qi[i] - v) for i, s, v in ctasks]])
             return r
 
-        def jacobian(qi: np.ndarray) -> np.ndarray:
+        def jacobian(qi: np.ndarray, ids=ids, ws=ws) -> np.ndarray:
             qp = model.q_pin(qi)
             pin.computeJointJacobians(pm, data, qp)
             pin.updateFramePlacements(pm, data)

@@ -42,7 +42,8 @@ def run_inverse_kinematics(
         tasks = read_ik_tasks(tasks_file, model) if tasks_file else IKTasks()
         markers = {m: trial[[f"{m}.x", f"{m}.y", f"{m}.z"]].to_numpy() for m in on_model}
         result = inverse_kinematics(model, trial["time"].to_numpy(), markers, tasks,
-                                    tolerance=float(settings["tolerance"]), max_iterations=int(settings["max_iterations"]))
+                                    tolerance=float(settings["tolerance"]),
+                                    max_iterations=int(settings["max_iterations"]))
         table = result.coordinates.copy()
         table["marker_error_rms"] = result.marker_rms
         table["marker_error_max"] = result.marker_max

@@ -638,7 +638,8 @@ class _Parser:
         elif jtype == "PlanarJoint":
             need(3)
             rotations = [(np.array([0, 0, 1.0]), coords[0].name, identity)]
-            translations = [(np.array([1.0, 0, 0]), coords[1].name, identity), (np.array([0, 1.0, 0]), coords[2].name, identity)]
+            translations = [(np.array([1.0, 0, 0]), coords[1].name, identity),
+                            (np.array([0, 1.0, 0]), coords[2].name, identity)]
         elif jtype == "FreeJoint":
             need(6)
             rotations = [(np.eye(3)[i], coords[i].name, identity) for i in range(3)]
@@ -654,7 +655,8 @@ class _Parser:
                 cnames = (_text(ta.find("coordinates"), "") or "").split()
                 function = find_function(ta, source=str(self.path))
                 if len(cnames) > 1:
-                    raise self.error(f"{owner} axis {axis_name!r} depends on several coordinates {cnames} (not supported)")
+                    raise self.error(
+                        f"{owner} axis {axis_name!r} depends on several coordinates {cnames} (not supported)")
                 cname = cnames[0] if cnames else None
                 if cname is not None and cname not in known:
                     raise self.error(f"{owner} axis {axis_name!r} uses coordinate {cname!r} of another joint")

@@ -1,4 +1,4 @@
-"""Model scaling as OpenSim 4's Scale tool does it, plus anthropometric and muscle-strength rules.
+"""Model scaling as OpenSim 4's Scale tool does it (bodies, joints, markers), and anthropometric factors.
 
 **Scale factors** (OpenSim ``ModelScaler``):
 
@@ -40,10 +40,10 @@ which are read from OpenSim's source only, none of the shipped models having suc
 * contact geometry (spheres, half spaces) is *not* scaled: OpenSim 4.6's ScaleTool leaves its
   location and radius as they are (``scale_model(..., scale_contact_geometry=True)`` scales
   the locations by the body's factors for those who want it);
-* wrap objects (:func:`gaitflow.muscles.scaling.scale_wrap_objects`): translation ``* s``; cylinder radius times the mean
-  of ``|R e_x * s|`` and ``|R e_y * s|``, length times ``|R e_z * s|`` (R the wrap frame in the
-  body); sphere radius times ``mean(s)``; ellipsoid dimension i times ``|R e_i * s|``; torus
-  radii times the cylinder's radius factor;
+* wrap objects (:func:`gaitflow.muscles.scaling.scale_wrap_objects`): translation ``* s``;
+  cylinder radius times the mean of ``|R e_x * s|`` and ``|R e_y * s|``, length times
+  ``|R e_z * s|`` (R the wrap frame in the body); sphere radius times ``mean(s)``; ellipsoid
+  dimension i times ``|R e_i * s|``; torus radii times the cylinder's radius factor;
 * path points (:func:`gaitflow.muscles.scaling.scale_paths`): ``location * s``; a MovingPathPoint's x/y/z functions that
   have a coordinate are multiplied by s_x/s_y/s_z (``MultiplierFunction``);
 * muscles (``Muscle::extendPostScale``, :func:`gaitflow.muscles.scaling.scale_muscles`): optimal fiber length and tendon
@@ -138,7 +138,8 @@ def _numbers(element: ET.Element | None, n: int | None, what: str, path: Path) -
     return xml_numbers(element, n, what, path, key=what)
 
 
-def _inline_or_file(element: ET.Element | None, tag: str, directory: Path, path: Path) -> tuple[ET.Element | None, Path]:
+def _inline_or_file(element: ET.Element | None, tag: str, directory: Path,
+                    path: Path) -> tuple[ET.Element | None, Path]:
     """OpenSim lets a set be given inline or as ``<Tag file="other.xml"/>``."""
     if element is None:
         return None, path
@@ -556,7 +557,7 @@ def scale_model(model: OsimModel, factors: Mapping[str, Sequence[float]], *, mas
     docstring for every rule). OpenSim 4.6 leaves contact geometry where it is;
     ``scale_contact_geometry=True`` multiplies contact-sphere and half-space locations by their
     body's factors instead (radii unchanged). Muscle properties live outside
-    :class:`OsimModel`: see :func:`scale_muscles`. Unknown bodies are a :class:`ModelError`."""
+    :class:`OsimModel`: see :func:`gaitflow.muscles.scaling.scale_muscles`. Unknown bodies are a :class:`ModelError`."""
     s = _unit_factors(model)
     s.update(_check_factors(model, factors))
     if mass is not None and not (np.isfinite(mass) and mass > 0):

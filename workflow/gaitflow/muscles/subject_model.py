@@ -49,7 +49,8 @@ class SubjectModel:
     metadata: dict[str, Any] = field(default_factory=dict)
 
 
-def build_subject_model(subject: Mapping[str, Any], settings: Mapping[str, Any], base_dir: str | Path = ".") -> SubjectModel:
+def build_subject_model(subject: Mapping[str, Any], settings: Mapping[str, Any],
+                        base_dir: str | Path = ".") -> SubjectModel:
     """The subject's (scaled) model, muscles, and a metadata record of how it was scaled."""
     base = Path(base_dir)
     osim_path = base / subject["model_file"]
@@ -73,7 +74,8 @@ def build_subject_model(subject: Mapping[str, Any], settings: Mapping[str, Any],
     else:
         factors = {}
         meta["scaling"] = "none (no static trial or height): mass only"
-    model = scale_model(generic, factors, mass=mass, preserve_mass_distribution=bool(settings["preserve_mass_distribution"]))
+    model = scale_model(generic, factors, mass=mass,
+                        preserve_mass_distribution=bool(settings["preserve_mass_distribution"]))
     if factors:
         parameters = scale_muscles(generic, model, parameters, paths, factors, wraps)
         paths = scale_paths(paths, factors)

@@ -48,7 +48,6 @@ import os
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Union
 
 import numpy as np
 
@@ -173,7 +172,7 @@ class WrapTorus(_WrapBase):
     active: bool = True
 
 
-WrapObject = Union[WrapCylinder, WrapSphere, WrapEllipsoid, WrapTorus]
+WrapObject = WrapCylinder | WrapSphere | WrapEllipsoid | WrapTorus
 
 
 @dataclass
@@ -583,7 +582,8 @@ def _cylinder_wrap(
     return WrapResult(return_code, r1, r2, length, surface)
 
 
-def _spiral_point(r1a: Vec, axial_vec: Vec, uu: Vec, ax: Vec, sense: float, t: float, theta: float, radius: float) -> Vec:
+def _spiral_point(r1a: Vec, axial_vec: Vec, uu: Vec, ax: Vec, sense: float, t: float, theta: float,
+                  radius: float) -> Vec:
     """WrapCylinder::_calc_spiral_wrap_point: point at fraction t along the helix."""
     radial = _rotate(ax, sense * t * theta, uu)
     return (

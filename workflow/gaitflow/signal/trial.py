@@ -298,7 +298,8 @@ def _common_grid(signals: list[_Signal], rate_hz: float, start_s: float | None, 
     return uniform_time(t0, t1, rate_hz)
 
 
-def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any], base_dir: str | Path = ".") -> PreprocessedTrial:
+def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any],
+                     base_dir: str | Path = ".") -> PreprocessedTrial:
     """Preprocess one subject's trial.
 
     Parameters
@@ -382,7 +383,8 @@ def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any], ba
         cycle_list = gait_cycles(event_list, side=cset["side"])
         if cycle_list:
             cycles = normalise_cycles(trial, cycle_list, n_points=int(cset["n_points"]))
-            stance = {c.index: (None if c.toe_off_s is None else 100.0 * (c.toe_off_s - c.start_s) / (c.end_s - c.start_s))
+            stance = {c.index: (None if c.toe_off_s is None
+                                else 100.0 * (c.toe_off_s - c.start_s) / (c.end_s - c.start_s))
                       for c in cycle_list}
             cycles.attrs["stance_percent"] = stance
 
@@ -405,7 +407,8 @@ def preprocess_trial(subject: Mapping[str, Any], settings: Mapping[str, Any], ba
     return PreprocessedTrial(trial=trial, units=units, events=events, cycles=cycles, metadata=metadata)
 
 
-def write_preprocessed(result: PreprocessedTrial, trial_path: str | Path, events_path: str | Path, cycles_path: str | Path) -> None:
+def write_preprocessed(result: PreprocessedTrial, trial_path: str | Path, events_path: str | Path,
+                       cycles_path: str | Path) -> None:
     """Write trial, events and normalised cycles as Parquet with units and provenance.
 
     Each file is written atomically; if a later one fails, the earlier ones are removed so a

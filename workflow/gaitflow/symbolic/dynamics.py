@@ -166,7 +166,7 @@ def rnea(model: pin.Model, q: Vec, v: Vec, a: Vec,
         inertia = model.inertias[i]
         m, c, ic = inertia.mass, ca.DM(inertia.lever), ca.DM(inertia.inertia)
 
-        def apply(lin, ang):
+        def apply(lin, ang, m=m, c=c, ic=ic):
             f = m * (lin - ca.cross(c, ang))
             return f, ic @ ang + ca.cross(c, f)
 

@@ -68,7 +68,8 @@ def test_frames_table_values(stage_files):
     mset = MuscleSet.from_parameters(params, ["m1", "m2"])
     lo, hi = force_bounds(table[["m1.lmt", "m2.lmt"]].to_numpy(), table[["m1.vmt", "m2.vmt"]].to_numpy(), mset)
     np.testing.assert_allclose(table[["m1.f_min", "m2.f_min"]].to_numpy(), lo, rtol=1e-12)
-    np.testing.assert_allclose(table[["m1.f_max", "m2.f_max"]].to_numpy(), np.maximum(hi, lo + 1e-3 * mset.max_isometric_force))
+    np.testing.assert_allclose(table[["m1.f_max", "m2.f_max"]].to_numpy(),
+                               np.maximum(hi, lo + 1e-3 * mset.max_isometric_force))
     for m, (_, c1, c2) in COEF.items():
         np.testing.assert_allclose(table[f"{m}.dr.q1"], -2 * c2, atol=1e-7)  # d r / d q = -d^2 l / dq^2
         np.testing.assert_allclose(table[f"{m}.r.q1"], -(c1 + 2 * c2 * q), atol=5e-5)

@@ -110,7 +110,8 @@ def test_lab_trial_reimports_through_the_ordinary_readers(tmp_path) -> None:
     assert {f.applied_to_body for f in loads.forces} == {"calcn_r", "calcn_l", "crutch_right", "crutch_left"}
     assert read_storage(paths["grf"]).data.shape == (n, 1 + 4 * 9)
     table, bodies = C.read_lab_trial(paths["markers"], paths["grf"], paths["loads"])
-    assert bodies == {"grf_r": "calcn_r", "grf_l": "calcn_l", "grf_crutch_r": "crutch_right", "grf_crutch_l": "crutch_left"}
+    assert bodies == {"grf_r": "calcn_r", "grf_l": "calcn_l",
+                      "grf_crutch_r": "crutch_right", "grf_crutch_l": "crutch_left"}
     for side in ("r", "l"):
         p = f"grf_{side}"
         f = table[[f"{p}.f{a}" for a in "xyz"]].to_numpy()

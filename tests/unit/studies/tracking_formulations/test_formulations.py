@@ -126,7 +126,8 @@ def test_trial_reference_moments_about_the_foot_point(model27) -> None:
     id_table = pd.DataFrame({"time": t, **{names[c]: np.ones(n) for c in model27.independent}})
     residuals = id_table[["time", *[names[c] for c in model27.independent if c.startswith("pelvis")]]] * 2
     residuals["time"] = t
-    ref = F.trial_reference(model27, trial, ik, id_table, residuals, {"grf_r": "calcn_r", "grf_l": "calcn_l"}, (0, 0.11))
+    ref = F.trial_reference(model27, trial, ik, id_table, residuals, {"grf_r": "calcn_r", "grf_l": "calcn_l"},
+                            (0, 0.11))
     assert ref.markers == ["L.ASIS", "R.ASIS"] and ref.reaction_labels[:3] == ["grf_l.fx", "grf_l.fy", "grf_l.fz"]
     np.testing.assert_allclose(ref.residual_rms, 2.0)
     for k, load in enumerate(ref.loads):

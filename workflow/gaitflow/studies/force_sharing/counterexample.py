@@ -44,7 +44,8 @@ def counterexample_problem() -> DirectSolver:
     return DirectSolver(data, terms)
 
 
-def run_counterexample(resolution: int = 20, n_starts: int = 2, n_curve: int = 101) -> tuple[pd.DataFrame, dict[str, Any]]:
+def run_counterexample(resolution: int = 20, n_starts: int = 2,
+                       n_curve: int = 101) -> tuple[pd.DataFrame, dict[str, Any]]:
     """The table of the counterexample (rows bilevel, max_bilevel, ikkt) and a dict with the
     Pareto curve for the figure."""
     solver = counterexample_problem()

@@ -356,7 +356,8 @@ class DirectSolver:
         cols = [x]
         for k in self._extra_terms:
             term = self.terms[k]
-            cols.append((term.inner(forces) if term.kind == "max" else np.maximum(term.values(forces), RHO_MIN))[:, None])
+            col = term.inner(forces) if term.kind == "max" else np.maximum(term.values(forces), RHO_MIN)
+            cols.append(col[:, None])
         return np.hstack(cols).ravel()
 
     # -- solve -----------------------------------------------------------------------------

@@ -54,6 +54,11 @@ def _cycle_scores(pred: pd.DataFrame, ref: pd.DataFrame, muscles: Sequence[str])
     return pd.DataFrame(out)
 
 
+def _sd(x: pd.Series) -> float:
+    """Sample standard deviation, 0 for a single value."""
+    return float(np.std(x, ddof=1)) if len(x) > 1 else 0.0
+
+
 def objective_table(predictions: Mapping[str, pd.DataFrame], muscles: Sequence[str]) -> pd.DataFrame:
     """``predictions``: {reference: predictions table (both phases)} -> Table II rows."""
     rows = []
@@ -69,9 +74,9 @@ def objective_table(predictions: Mapping[str, pd.DataFrame], muscles: Sequence[s
                     scores = pd.DataFrame({"rmse": [np.nan], "cc": [np.nan]})
                 else:
                     scores = _cycle_scores(est, ref, muscles)
-                sd = (lambda x: float(np.std(x, ddof=1)) if len(x) > 1 else 0.0)
-                row.update({f"{phase}_rmse_mean": float(scores["rmse"].mean()), f"{phase}_rmse_sd": sd(scores["rmse"]),
-                            f"{phase}_cc_mean": float(scores["cc"].mean()), f"{phase}_cc_sd": sd(scores["cc"])})
+                row.update({f"{phase}_rmse_mean": float(scores["rmse"].mean()),
+                            f"{phase}_rmse_sd": _sd(scores["rmse"]),
+                            f"{phase}_cc_mean": float(scores["cc"].mean()), f"{phase}_cc_sd": _sd(scores["cc"])})
             rows.append(row)
     return pd.DataFrame(rows)
 
@@ -140,7 +145,8 @@ def _cell(value: Any, digits: int = 3) -> str:
 def _objectives_md(table: pd.DataFrame) -> pd.DataFrame:
     out = table[["reference", "objective"]].copy()
     for phase in ("stance", "swing"):
-        out[f"{phase} RMSE [N]"] = [f"{m:.1f} ± {s:.1f}" for m, s in zip(table[f"{phase}_rmse_mean"], table[f"{phase}_rmse_sd"])]
+        out[f"{phase} RMSE [N]"] = [f"{m:.1f} ± {s:.1f}"
+                                    for m, s in zip(table[f"{phase}_rmse_mean"], table[f"{phase}_rmse_sd"])]
         out[f"{phase} CC"] = [f"{m:.2f} ± {s:.2f}" for m, s in zip(table[f"{phase}_cc_mean"], table[f"{phase}_cc_sd"])]
     return out
 
@@ -179,7 +185,8 @@ def write_report(out_dir: str | Path, frames: pd.DataFrame, meta: Mapping[str, A
     t_k, curves = stiffness_table(frames, meta, predictions)
     t_emg = emg_table(frames, meta, predictions)
     header = f"<!-- {title} -->\n"
-    for name, table, md in (("table_objectives", t_obj, _objectives_md(t_obj)), ("table_weights", t_w, _weights_md(t_w)),
+    for name, table, md in (("table_objectives", t_obj, _objectives_md(t_obj)),
+                            ("table_weights", t_w, _weights_md(t_w)),
                             ("table_stiffness", t_k, t_k), ("emg_correlation", t_emg, t_emg)):
         with atomic_path(out / f"{name}.csv") as tmp:
             table.to_csv(tmp, index=False, float_format="%.6g")

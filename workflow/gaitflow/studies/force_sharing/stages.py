@@ -86,7 +86,8 @@ def _phase_solver(table: pd.DataFrame, meta: Mapping[str, Any], scales: np.ndarr
     return rows, data, solver, feasible
 
 
-def run_reference_forces(frames_path: str | Path, settings: Mapping[str, Any], measured: str | Path | None = None) -> StageOutput:
+def run_reference_forces(frames_path: str | Path, settings: Mapping[str, Any],
+                         measured: str | Path | None = None) -> StageOutput:
     """Reference forces per frame: ``<muscle>.consistent`` and ``<muscle>.inconsistent``
     (SYNTHETIC) and, with a file of measured/EMG-driven forces, ``<muscle>.measured``."""
     table, meta, data, scales = _load(frames_path)

@@ -217,7 +217,8 @@ _BODY = {"grf_r": "calcn_r", "grf_l": "calcn_l", "grf_crutch_r": CRUTCH_BODY["r"
 _NAME = {"grf_r": "Right_GRF", "grf_l": "Left_GRF", "grf_crutch_r": "crutch_r", "grf_crutch_l": "crutch_l"}
 
 
-def write_external_loads(path: str | Path, datafile: str, prefixes: Sequence[str], name: str = "external_loads") -> None:
+def write_external_loads(path: str | Path, datafile: str, prefixes: Sequence[str],
+                         name: str = "external_loads") -> None:
     """An OpenSim 4 ExternalLoads file mapping the .mot columns of ``prefixes`` to their bodies."""
     from gaitflow.io import atomic_path
 
@@ -266,7 +267,8 @@ def write_lab_trial(directory: str | Path, markers: pd.DataFrame, reactions: pd.
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    paths = {"markers": directory / "markers.trc", "grf": directory / "grf.mot", "loads": directory / "external_loads.xml"}
+    paths = {"markers": directory / "markers.trc", "grf": directory / "grf.mot",
+             "loads": directory / "external_loads.xml"}
     write_trc(paths["markers"], MarkerTrajectories.from_frame(markers, rate_hz), units="mm")
     prefixes = sorted({c.split(".", 1)[0] for c in reactions.columns if c.startswith("grf_")})
     unknown = [p for p in prefixes if p not in _MOT]
@@ -293,7 +295,8 @@ def write_lab_trial(directory: str | Path, markers: pd.DataFrame, reactions: pd.
     return paths
 
 
-def read_lab_trial(markers_path: str | Path, grf_path: str | Path, loads_path: str | Path) -> tuple[pd.DataFrame, dict[str, str]]:
+def read_lab_trial(markers_path: str | Path, grf_path: str | Path,
+                   loads_path: str | Path) -> tuple[pd.DataFrame, dict[str, str]]:
     """Re-import a lab trial with the ordinary readers: one wide table (markers + ``grf_*`` on the
     marker times) and the load prefix -> body mapping."""
     from gaitflow.io import ground_reactions, read_external_loads, read_storage, read_trc
@@ -359,8 +362,9 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
     crutches, the crutch forces tracking a prescribed load (a fraction of body weight during the
     opposite leg's swing); the dynamically consistent result is written as a lab export
     (markers.trc, grf.mot, external_loads.xml, listed in the metadata's ``files``) beside its
-    coordinates, the returned table (stage ``tracking_formulations``, output ``crutch_trial``). Raises SolverError when the
-    simulation does not converge (a synthetic trial from a failed solve would be silently wrong)."""
+    coordinates, the returned table (stage ``tracking_formulations``, output ``crutch_trial``).
+    Raises SolverError when the simulation does not converge (a synthetic trial from a failed
+    solve would be silently wrong)."""
     from scipy.interpolate import CubicSpline
 
     from gaitflow.errors import SolverError
@@ -389,7 +393,8 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
     eb = settings["error_bounds"]
     problem = F.build_formulation(
         model, ct["formulation"], reference, n_intervals=int(settings["n_intervals"]), scheme=settings["scheme"],
-        scaling=F.Scaling(**settings["scaling"]), error_bounds=(float(eb["length_m"]), np.radians(float(eb["angle_deg"]))),
+        scaling=F.Scaling(**settings["scaling"]),
+        error_bounds=(float(eb["length_m"]), np.radians(float(eb["angle_deg"]))),
         weights=settings["weights"], measured=list(CRUTCH_LOAD.values()),
         ipopt=F.ipopt_options(solver, settings.get("max_iter")))
     full = settings["full_tolerance"]
@@ -407,7 +412,8 @@ def make_crutch_trial(base: OsimModel, trial: pd.DataFrame, trial_meta: Mapping[
     coords.insert(0, "time", t)
     names = sorted(model.markers)
     pos = body_positions(model, q, names)
-    markers = pd.DataFrame({"time": t, **{f"{m}.{a}": pos[:, k, i] for k, m in enumerate(names) for i, a in enumerate("xyz")}})
+    markers = pd.DataFrame({"time": t, **{f"{m}.{a}": pos[:, k, i]
+                                          for k, m in enumerate(names) for i, a in enumerate("xyz")}})
     reactions = pd.DataFrame({"time": t})
     points: dict[str, np.ndarray] = {}
     for load in reference.loads:
@@ -451,7 +457,8 @@ def crutch_reference(base: OsimModel, markers_path: str | Path, grf_path: str | 
             raise DataError(f"crutch markers {missing} are not in the trial", path=markers_path, key=missing[0])
         measured = np.stack([table[[f"{n}.{a}" for a in "xyz"]].to_numpy(float) for n in names], axis=1)
         parent = [body_pose_in_ground(braced, qi, settings["crutches"]["parent"].format(side=side)) for qi in q]
-        poses[side] = estimate_crutch_pose(np.stack([p.rotation for p in parent]), np.stack([p.translation for p in parent]),
+        poses[side] = estimate_crutch_pose(np.stack([p.rotation for p in parent]),
+                                           np.stack([p.translation for p in parent]),
                                            measured, np.array([local[n] for n in names]))
     model = prepare_model(base, settings, crutches=True, orthoses=True, crutch_poses=poses)
     loads = table[["time", *[c for c in table.columns if c.startswith("grf_")]]]

@@ -55,7 +55,8 @@ def formulation_table(rows: pd.DataFrame, runs: Mapping[str, tuple[pd.DataFrame,
     out = []
     for (form, tol), group in rows.groupby(["formulation", "tolerance"], sort=True):
         ok = group[group["converged"]]
-        row: dict[str, Any] = {"formulation": form, "tolerance": tol, "converged": int(len(ok)), "of_guesses": int(len(group))}
+        row: dict[str, Any] = {"formulation": form, "tolerance": tol, "converged": int(len(ok)),
+                               "of_guesses": int(len(group))}
         if ok.empty:
             row.update({k: "x" for k in COLUMNS[4:]})
         else:
