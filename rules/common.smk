@@ -118,7 +118,7 @@ def kinematics_targets(study):
 
 
 # ---- study engine_reference (rules/engine_reference.smk) ------------------------------------------
-# The engine's reference problems; config section `collocation`, one sub-section per problem.
+# The engine's reference problems; config section `engine_reference`, one sub-section per problem.
 
 ER_RESULTS = "results/engine_reference"
 ER_PROBLEMS = ("track_2d", "predict_2d", "track_3d")
@@ -126,7 +126,7 @@ ER_PROBLEMS = ("track_2d", "predict_2d", "track_3d")
 
 def engine_reference_settings(problem):
     """The settings of one reference problem (its own sub-section only)."""
-    return stage_config("collocation")[problem]
+    return stage_config("engine_reference")[problem]
 
 
 # ---- study tracking_formulations (rules/tracking_formulations.smk) --------------------------------

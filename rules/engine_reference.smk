@@ -1,5 +1,5 @@
 # Study engine_reference: the engine's three reference problems on the shipped data (part of `all`).
-# Config section `collocation` (one sub-section per problem); outputs under results/engine_reference/.
+# Config section `engine_reference` (one sub-section per problem); outputs under results/engine_reference/.
 
 
 # Torque-driven tracking of the Moco 2D walking reference.
@@ -13,7 +13,7 @@ rule track_2d:
         solution=f"{ER_RESULTS}/track_2d/solution.parquet",
     params:
         settings=lambda w: engine_reference_settings("track_2d"),
-        stage_version=STAGE_VERSIONS["collocation"],
+        stage_version=STAGE_VERSIONS["engine_reference"],
     log:
         "logs/engine_reference/track_2d.log",
     benchmark:
@@ -38,7 +38,7 @@ rule predict_2d:
         solution=f"{ER_RESULTS}/predict_2d/solution.parquet",
     params:
         settings=lambda w: engine_reference_settings("predict_2d"),
-        stage_version=STAGE_VERSIONS["collocation"],
+        stage_version=STAGE_VERSIONS["engine_reference"],
     log:
         "logs/engine_reference/predict_2d.log",
     benchmark:
@@ -65,7 +65,7 @@ rule track_3d:
         solution=f"{ER_RESULTS}/track_3d/solution.parquet",
     params:
         settings=lambda w: engine_reference_settings("track_3d"),
-        stage_version=STAGE_VERSIONS["collocation"],
+        stage_version=STAGE_VERSIONS["engine_reference"],
     log:
         "logs/engine_reference/track_3d.log",
     benchmark:

@@ -28,7 +28,7 @@ def tracked(tmp_path_factory: pytest.TempPathFactory) -> Workflow:
     wf = copy_workflow(tmp_path_factory.mktemp("engine"))
     path = wf.root / "config/config.yaml"
     config = yaml.safe_load(path.read_text())
-    config.setdefault("collocation", {})["track_2d"] = {"n_intervals": 10}  # a short solve
+    config.setdefault("engine_reference", {})["track_2d"] = {"n_intervals": 10}  # a short solve
     path.write_text(yaml.safe_dump(config))
     wf.snakemake(TRACK_2D)
     return wf
@@ -45,6 +45,8 @@ def test_track_2d_rule_writes_the_solution_and_its_report(tracked: Workflow) -> 
     assert len(table) == 11 and table["time"].iloc[-1] == pytest.approx(0.47008934, abs=1e-6)
     assert {"pelvis_tx", "hip_flexion_r.speed", "grf_r.fy", "lumbar.actuator"} <= set(table.columns)
     assert meta["units"]["grf_r.fy"] == "N" and meta["units"]["hip_flexion_r"] == "rad"
+    assert meta["stage"] == "engine_reference" and meta["problem"] == "track_2d"
+    assert meta["config"]["engine_reference"]["track_2d"]["n_intervals"] == 10  # its own sub-section
 
 
 def test_reference_problems_rerun_only_on_their_own_config(tracked: Workflow) -> None:
@@ -52,12 +54,12 @@ def test_reference_problems_rerun_only_on_their_own_config(tracked: Workflow) ->
     path = tracked.root / "config/config.yaml"
     original = path.read_text()
     config = yaml.safe_load(original)
-    config["collocation"]["predict_2d"] = {"n_intervals": 20}
-    config["collocation"]["track_3d"] = {"n_intervals": 12}
+    config["engine_reference"]["predict_2d"] = {"n_intervals": 20}
+    config["engine_reference"]["track_3d"] = {"n_intervals": 12}
     path.write_text(yaml.safe_dump(config))
     assert tracked.scheduled(TRACK_2D) == []
     assert sorted(rule for rule, _ in tracked.scheduled(PREDICT_2D, TRACK_3D)) == ["predict_2d", "track_3d"]
-    config["collocation"]["track_2d"]["weights"] = {"w_q": 20.0}
+    config["engine_reference"]["track_2d"]["weights"] = {"w_q": 20.0}
     path.write_text(yaml.safe_dump(config))
     assert [rule for rule, _ in tracked.scheduled(TRACK_2D)] == ["track_2d"]
     path.write_text(original)
@@ -83,7 +85,7 @@ def run_copy(finished: Path, tmp_path: Path) -> Workflow:
 
 def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
     assert run_copy.scheduled() == []
-    edit_config(run_copy, lambda c: c.setdefault("collocation", {}).update(track_3d={"n_intervals": 12}))
+    edit_config(run_copy, lambda c: c.setdefault("engine_reference", {}).update(track_3d={"n_intervals": 12}))
     assert jobs_by_study(run_copy.scheduled()) == {"engine_reference": {"track_3d"}}
 
 
@@ -98,5 +100,5 @@ def test_other_studies_edits_leave_the_reference_problems(run_copy: Workflow) ->
 
 
 def test_a_stage_version_bump_reruns_the_three_problems(run_copy: Workflow) -> None:
-    bump_stage_version(run_copy, "collocation")
+    bump_stage_version(run_copy, "engine_reference")
     assert jobs_by_study(run_copy.scheduled()) == {"engine_reference": {"track_2d", "predict_2d", "track_3d"}}

@@ -52,6 +52,17 @@ def test_bad_config_names_key_and_rule(config: dict, key: str, rule: str) -> Non
     assert "config/config.yaml" in message
 
 
+def test_renamed_key_names_its_new_name() -> None:
+    with pytest.raises(DataError) as info:  # a config from before the engine_reference study
+        validate_config({"collocation": {"track_2d": {"n_intervals": 10}}}, CONFIG_SCHEMA)
+    message = str(info.value)
+    assert "'collocation'" in message and "'additionalProperties'" in message
+    assert "renamed to 'engine_reference'" in message
+    config = validate_config({"engine_reference": {"track_2d": {"n_intervals": 10}}}, CONFIG_SCHEMA)
+    assert config["engine_reference"]["track_2d"]["n_intervals"] == 10
+    assert config["engine_reference"]["track_3d"]["n_intervals"] == 10  # the default
+
+
 def test_shipped_sheet_validates() -> None:
     sheet = read_subject_sheet(ROOT / "config/subjects.tsv", SHEET_SCHEMA, base_dir=ROOT)
     assert sheet.subjects("adaptive_ioc")[:2] == ["subject01", "p01"]

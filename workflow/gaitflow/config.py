@@ -23,6 +23,7 @@ from jsonschema import Draft202012Validator, validators
 from gaitflow.errors import DataError
 
 __all__ = [
+    "RENAMED_CONFIG_KEYS",
     "SUBJECT_FILE_COLUMNS",
     "SubjectSheet",
     "load_yaml",
@@ -42,6 +43,12 @@ SUBJECT_FILE_COLUMNS = (
     "scale_setup_file",
     "ik_tasks_file",
 )
+
+#: Config keys that were renamed (old dotted path -> new): an old config gets the new name in the
+#: error that rejects the old key.
+RENAMED_CONFIG_KEYS = {
+    "collocation": "engine_reference",  # the engine's reference problems are study engine_reference
+}
 
 _TRUE = {"yes", "true", "1", "y"}
 _FALSE = {"no", "false", "0", "n"}
@@ -89,6 +96,11 @@ def _key_path(error: jsonschema.ValidationError) -> str:
     return ".".join(parts) if parts else "(top level)"
 
 
+def _renamed_hint(error: jsonschema.ValidationError) -> str:
+    new = RENAMED_CONFIG_KEYS.get(_key_path(error)) if error.validator == "additionalProperties" else None
+    return f"; this key was renamed to {new!r}" if new else ""
+
+
 def _first_errors(validator: Draft202012Validator, instance: Any) -> list[jsonschema.ValidationError]:
     return sorted(validator.iter_errors(instance), key=lambda e: [str(p) for p in e.absolute_path])
 
@@ -106,6 +118,7 @@ def validate_config(config: Mapping[str, Any], schema_path: str | Path, source: 
     if errors:
         lines = [
             f"config key {_key_path(e)!r}: {e.message} (schema rule {e.validator!r} in {Path(schema_path).name})"
+            + _renamed_hint(e)
             for e in errors
         ]
         err = errors[0]

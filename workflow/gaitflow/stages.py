@@ -20,7 +20,7 @@ STAGE_VERSIONS: dict[str, int] = {
     "inverse_kinematics": 1,
     "inverse_dynamics": 1,
     "muscle_geometry": 1,
-    "collocation": 1,
+    "engine_reference": 1,
     "force_sharing": 1,
     "adaptive_ioc": 2,  # 2: tracking in deg/cm, synthetic references used as they are, eta grid
     "tracking_formulations": 2,

@@ -134,7 +134,7 @@ properties:
       samples: {type: integer, minimum: 0, default: 300, description: "random coordinate samples for the fit"}
       margin: {type: number, minimum: 0, default: 0.1, description: "widening of the motion's coordinate box (rad/m)"}
       seed: {type: integer, default: 0}
-  collocation:
+  engine_reference:
     type: object
     additionalProperties: false
     default: {}

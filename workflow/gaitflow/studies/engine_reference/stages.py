@@ -48,7 +48,8 @@ def run_track_2d(model_path: str | Path, coordinates_path: str | Path, grf_path:
     build_s = time.perf_counter() - start
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
     table, report = _solve_tracking(problem, reference, settings, build_s, pelvis_residual_max=lambda sol: 0.0)
-    meta = stage_metadata("collocation", {"track_2d": dict(settings)}, problem="track_2d", solver=report,
+    meta = stage_metadata("engine_reference", {"engine_reference": {"track_2d": dict(settings)}},
+                          problem="track_2d", solver=report,
                           note="pelvis residuals are constrained to zero (pelvis unactuated)")
     return StageOutput(table, solution_units(list(table.columns), model), meta)
 
@@ -69,7 +70,7 @@ def run_predict_2d(model_path: str | Path, coordinates_path: str | Path, grf_pat
     report = solution.report.as_dict()
     report["pelvis_residual_max"] = 0.0
     meta = stage_metadata(
-        "collocation", {"predict_2d": dict(settings)}, problem="predict_2d", solver=report,
+        "engine_reference", {"engine_reference": {"predict_2d": dict(settings)}}, problem="predict_2d", solver=report,
         muscle_track_solver=chain.track_solution.report.as_dict(), timings_s=chain.timings,
         average_speed_m_s=chain.speed, gait_quality=gait_quality(problem.gait, table),
         note="pelvis unactuated (residuals constrained to zero); activations are states, excitations controls")
@@ -105,6 +106,7 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], coordi
     reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
     table, report = _solve_tracking(problem, reference, settings, build_s,
                                     pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
-    meta = stage_metadata("collocation", {"track_3d": dict(settings)}, problem="track_3d", solver=report,
+    meta = stage_metadata("engine_reference", {"engine_reference": {"track_3d": dict(settings)}},
+                          problem="track_3d", solver=report,
                           note="pelvis residual forces/moments are bounded controls (N, N m)")
     return StageOutput(table, solution_units(list(table.columns), model), meta)
