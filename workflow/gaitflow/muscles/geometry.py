@@ -19,7 +19,8 @@ import pinocchio as pin
 
 from gaitflow.errors import ModelError
 from gaitflow.model.osim import GROUND, OsimModel
-from gaitflow.muscles.paths import MusclePath, path_length
+from gaitflow.muscles.batch import BatchPoses, path_lengths
+from gaitflow.muscles.paths import MusclePath
 from gaitflow.muscles.surrogates import MultivariatePolynomial, fit_length_polynomial
 
 __all__ = ["MuscleGeometry", "fit_surrogates", "muscle_geometry", "spanned_coordinates"]
@@ -94,6 +95,45 @@ class _Poser:
         placements[GROUND] = (np.eye(3), np.zeros(3))
         return placements.__getitem__
 
+    def batch(self, q: np.ndarray, bodies: Sequence[str] | None = None) -> BatchPoses:
+        """Poses of ``bodies`` (default all) and every coordinate's value at the rows of q (n, n_independent):
+        the coordinate map over arrays, one forward kinematics per row."""
+        q = np.atleast_2d(np.asarray(q, dtype=float))
+        n = len(q)
+        model = self.model
+        values: dict[str, np.ndarray] = {name: q[:, i] for i, name in enumerate(model.independent)}
+        for c in model.coordinates.values():
+            if c.role == "locked":
+                values[c.name] = np.full(n, float(c.default_value))
+        for c in model.coordinates.values():
+            if c.role == "dependent":
+                values[c.name] = np.asarray(c.coupler(np.asarray(values[c.coupled_to])), dtype=float).reshape(n)
+        axes = model.axes
+        q_pin = np.empty((n, len(axes)))
+        for k, a in enumerate(axes):
+            q_pin[:, k] = np.asarray(a.function(np.asarray(values[a.coordinate])), dtype=float).reshape(n)
+        names = [b for b in (bodies if bodies is not None else self.frames) if b != GROUND]
+        ids = [self.frames[b] for b in names]
+        rot = np.empty((len(names), n, 3, 3))
+        pos = np.empty((len(names), n, 3))
+        pm, data, fk, omf = self.pm, self.data, pin.framesForwardKinematics, self.data.oMf
+        for r in range(n):
+            fk(pm, data, q_pin[r])
+            for k, f in enumerate(ids):
+                placement = omf[f]
+                rot[k, r] = placement.rotation
+                pos[k, r] = placement.translation
+        return BatchPoses({b: rot[k] for k, b in enumerate(names)}, {b: pos[k] for k, b in enumerate(names)}, values)
+
+
+def _path_bodies(path: MusclePath, wraps: Mapping[str, Any]) -> set[str]:
+    bodies = {p.body for p in path.points}
+    for w in path.wraps:
+        obj = wraps.get(w.wrap_object)
+        if obj is not None:
+            bodies.add(obj.body)
+    return bodies
+
 
 def muscle_geometry(
     model: OsimModel,
@@ -103,9 +143,17 @@ def muscle_geometry(
     *,
     muscles: Sequence[str] | None = None,
     step: float = 1e-6,
+    chunk: int = 128,
 ) -> MuscleGeometry:
     """Lengths and moment arms of ``muscles`` (default all) at every row of ``coordinates``
-    (``time`` + independent coordinates, rad/m). ``step``: central-difference step (rad or m)."""
+    (``time`` + independent coordinates, rad/m). ``step``: central-difference step (rad or m).
+
+    Vectorised over frames: per chunk of ``chunk`` frames, the poses at the frames and at
+    q +- step on each spanned coordinate come from one forward kinematics per row, and each
+    muscle's lengths at all of them from one array evaluation
+    (:func:`gaitflow.muscles.batch.path_lengths`). Each value equals the per-frame scalar
+    evaluation (:func:`gaitflow.muscles.paths.path_length`) to round-off.
+    """
     names = list(muscles) if muscles is not None else list(paths)
     unknown = [m for m in names if m not in paths]
     if unknown:
@@ -118,26 +166,30 @@ def muscle_geometry(
     lengths = np.zeros((n, len(names)))
     arm_cols = [(m, c) for m in names for c in spans[m]]
     arms = np.zeros((n, len(arm_cols)))
-    by_coord: dict[str, list[int]] = {}
-    for k, (m, c) in enumerate(arm_cols):
-        by_coord.setdefault(c, []).append(k)
-    for f in range(n):
-        q = q_all[f]
-        values = model.coordinate_values(q)
-        pose = poser.at(q)
-        for k, m in enumerate(names):
-            lengths[f, k] = path_length(paths[m], wraps, pose, values)
-        for c, ks in by_coord.items():
-            dq = np.zeros_like(q)
+    used = [c for c in model.independent if any(c in s for s in spans.values())]
+    bodies = sorted(set().union(*(_path_bodies(paths[m], wraps) for m in names)) if names else set())
+    arm_index = {mc: k for k, mc in enumerate(arm_cols)}
+    for lo in range(0, n, max(int(chunk), 1)):
+        q = q_all[lo : lo + chunk]
+        nc = len(q)
+        blocks = [q]
+        block_of: dict[str, int] = {}
+        for c in used:
+            dq = np.zeros(q.shape[1])
             dq[index[c]] = step
-            plus, minus = q + dq, q - dq
-            pose_p, pose_m = poser.at(plus), poser.at(minus)
-            vp, vm = model.coordinate_values(plus), model.coordinate_values(minus)
-            for k in ks:
-                m = arm_cols[k][0]
-                arms[f, k] = -(path_length(paths[m], wraps, pose_p, vp) - path_length(paths[m], wraps, pose_m, vm)) / (
-                    2 * step
-                )
+            block_of[c] = len(blocks)
+            blocks.extend([q + dq, q - dq])
+        poses = poser.batch(np.vstack(blocks), bodies)
+        base = np.arange(nc)
+        for k, m in enumerate(names):
+            span = spans[m]
+            rows = [base] + [base + nc * (block_of[c] + s) for c in span for s in (0, 1)]
+            values = path_lengths(paths[m], wraps, poses, rows=np.concatenate(rows))
+            lengths[lo : lo + nc, k] = values[:nc]
+            for j, c in enumerate(span):
+                plus = values[nc * (1 + 2 * j) : nc * (2 + 2 * j)]
+                minus = values[nc * (2 + 2 * j) : nc * (3 + 2 * j)]
+                arms[lo : lo + nc, arm_index[(m, c)]] = -(plus - minus) / (2 * step)
     time = coordinates["time"].to_numpy()
     length_frame = pd.DataFrame(lengths, columns=names)
     length_frame.insert(0, "time", time)
@@ -157,6 +209,7 @@ def fit_surrogates(
     samples: int = 300,
     margin: float = 0.1,
     seed: int = 0,
+    geometry: MuscleGeometry | None = None,
 ) -> tuple[dict[str, MultivariatePolynomial], pd.DataFrame]:
     """Fit length polynomials per muscle in its spanned coordinates (Falisse et al. 2019).
 
@@ -164,6 +217,10 @@ def fit_surrogates(
     widened by ``margin`` (rad/m) on each side (clipped to the coordinate ranges); lengths and
     moment arms (central differences) are fitted jointly. Returns the polynomials and a table of
     fit errors per muscle (m) on the motion's own frames.
+
+    ``geometry``: :func:`muscle_geometry` of these ``coordinates`` (and muscles) if the caller
+    has it already; then only the random samples are evaluated (same values: each frame's
+    geometry does not depend on the others).
     """
     names = list(muscles) if muscles is not None else list(paths)
     rng = np.random.default_rng(seed)
@@ -176,8 +233,17 @@ def fit_surrogates(
     random_q = lo + (hi - lo) * rng.random((samples, len(lo)))
     sample_frame = pd.DataFrame(np.vstack([q_motion, random_q]), columns=model.independent)
     sample_frame.insert(0, "time", np.arange(len(sample_frame), dtype=float))
-    geo = muscle_geometry(model, paths, wraps, sample_frame, muscles=names)
     n_motion = len(q_motion)
+    if geometry is None:
+        geo = muscle_geometry(model, paths, wraps, sample_frame, muscles=names)
+    else:
+        if len(geometry.lengths) != n_motion or any(m not in geometry.lengths for m in names):
+            raise ValueError("geometry must be muscle_geometry of the same coordinates and muscles")
+        extra = muscle_geometry(model, paths, wraps, sample_frame.iloc[n_motion:].reset_index(drop=True),
+                                muscles=names)
+        lengths = pd.concat([geometry.lengths[extra.lengths.columns], extra.lengths], ignore_index=True)
+        arms = pd.concat([geometry.moment_arms[extra.moment_arms.columns], extra.moment_arms], ignore_index=True)
+        geo = MuscleGeometry(lengths, arms, extra.spans)
     polys: dict[str, MultivariatePolynomial] = {}
     rows = []
     for m in names:

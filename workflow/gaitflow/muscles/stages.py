@@ -39,7 +39,7 @@ def run_muscle_geometry(model_path: str | Path, muscles_path: str | Path, ik_pat
     geo = muscle_geometry(model, paths, wraps, coords)
     polys, fit = fit_surrogates(model, paths, wraps, coords, order=int(settings["polynomial_order"]),
                                 samples=int(settings["samples"]), margin=float(settings["margin"]),
-                                seed=int(settings["seed"]))
+                                seed=int(settings["seed"]), geometry=geo)
     meta = {"stage": "muscle_geometry", "stage_version": STAGE_VERSIONS["muscle_geometry"],
             "subject": ik_meta.get("subject"), "study": ik_meta.get("study"),
             "config": {"muscles": dict(settings)}, "wall_time_s": time.perf_counter() - start,
