@@ -64,8 +64,7 @@ class MultivariatePolynomial:
     def _monomials(self, q: Any) -> Any:
         """(n, n_terms) monomials of numeric q (n, d); or a CasADi row for a symbolic vector."""
         if isinstance(q, np.ndarray) or np.isscalar(q) or isinstance(q, list):
-            q = np.atleast_2d(np.asarray(q, dtype=float))
-            return np.prod(q[:, None, :] ** self.exponents[None, :, :], axis=2)
+            return _monomial_matrix(np.atleast_2d(np.asarray(q, dtype=float)), self.exponents)
         import casadi as ca
 
         terms = []
@@ -92,8 +91,7 @@ class MultivariatePolynomial:
             e = self.exponents.copy()
             factor = e[:, j].astype(float)
             e[:, j] = np.maximum(e[:, j] - 1, 0)
-            m = np.prod(q[:, None, :] ** e[None, :, :], axis=2)
-            out[:, j] = m @ (self.coefficients * factor)
+            out[:, j] = _monomial_matrix(q, e) @ (self.coefficients * factor)
         return out
 
     def to_dict(self) -> dict[str, Any]:
@@ -103,6 +101,22 @@ class MultivariatePolynomial:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> MultivariatePolynomial:
         return cls(list(d["coordinates"]), np.asarray(d["exponents"], dtype=int), np.asarray(d["coefficients"], float))
+
+
+def _monomial_matrix(q: np.ndarray, exponents: np.ndarray) -> np.ndarray:
+    """(n, n_terms) products prod_j q_j^e_tj of numeric q (n, d): the same numbers as
+    ``np.prod(q[:, None, :] ** exponents, axis=2)`` (same powers, multiplied in the same order),
+    from a table of each coordinate's powers instead of n x n_terms x d powers."""
+    exponents = np.asarray(exponents, dtype=int)
+    if exponents.size == 0 or q.shape[1] == 0:
+        return np.prod(q[:, None, :] ** exponents[None, :, :], axis=2)
+    powers = np.arange(int(exponents.max()) + 1)
+    out = None
+    for j in range(q.shape[1]):
+        table = q[:, j][:, None] ** powers[None, :]  # (n, max + 1), elementwise pow as before
+        column = table[:, exponents[:, j]]
+        out = column if out is None else out * column
+    return out
 
 
 def _dot(coefficients: np.ndarray, column: Any) -> Any:
@@ -160,7 +174,7 @@ def fit_length_polynomial(
             e = exps.copy()
             factor = e[:, j].astype(float)
             e[:, j] = np.maximum(e[:, j] - 1, 0)
-            m = np.prod(q[:, None, :] ** e[None, :, :], axis=2) * factor
+            m = _monomial_matrix(q, e) * factor
             rows.append(-moment_arm_weight * m)
             rhs.append(moment_arm_weight * np.asarray(moment_arms, dtype=float)[:, j])
     a = np.vstack(rows)
