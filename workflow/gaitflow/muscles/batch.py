@@ -3,8 +3,8 @@
 The same algorithm as :func:`gaitflow.muscles.paths.path_length` and
 :func:`gaitflow.muscles.wrapping.wrap_line` (OpenSim 4's ``GeometryPath``, ``WrapCylinder``),
 written over arrays: a 3-vector is a tuple of three (n,) arrays and every step is the scalar
-code's arithmetic in the same order, so each pose's length equals the scalar one to round-off
-(transcendental functions are numpy's, not libm's: last-bit differences).
+code's arithmetic in the same order, and acos, atan2, cos, sin and ``** 2`` are the C library's
+(as in the scalar code), so each pose's length equals the scalar one to the last bit.
 
 Control flow that depends on the pose (which points are active, which segment a wrap object
 takes, whether the pass loop has converged, OpenSim's wrap-order swap) splits the poses into
@@ -127,6 +127,26 @@ class _Frame:
 
 
 # --------------------------------------------------------------------------- vector helpers
+# Transcendental functions (and ``** 2``) element by element through Python's math module, i.e.
+# the C library the scalar code uses: numpy's own SIMD acos/atan2/pow differ from it in the last
+# bit, which central-difference moment arms amplify by 1/(2 step) (~1e-11 m) -- enough to move an
+# optimiser that uses the fitted surrogates to another local solution. sqrt and + - * / are IEEE
+# exact in both.
+_ACOS = np.frompyfunc(_w._acos, 1, 1)
+_ATAN2 = np.frompyfunc(math.atan2, 2, 1)
+_COS = np.frompyfunc(math.cos, 1, 1)
+_SIN = np.frompyfunc(math.sin, 1, 1)
+_POW2 = np.frompyfunc(lambda x: x**2, 1, 1)
+
+
+def _libm(ufunc: np.ufunc, *args: Any) -> np.ndarray:
+    return np.asarray(ufunc(*args), dtype=float)
+
+
+def _pow2(x: Any) -> np.ndarray:
+    return _libm(_POW2, x)
+
+
 def _take(v: Vec, index: np.ndarray) -> Vec:
     return (v[0][index], v[1][index], v[2][index])
 
@@ -170,7 +190,8 @@ def _norm(a: Vec) -> Any:
 
 
 def _dist(a: Vec, b: Vec) -> Any:
-    return np.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+    """paths._dist: its ``** 2`` is libm's pow (not always x * x to the last bit), so the same here."""
+    return np.sqrt(_pow2(a[0] - b[0]) + _pow2(a[1] - b[1]) + _pow2(a[2] - b[2]))
 
 
 def _dist2(a: Vec, b: Vec) -> Any:
@@ -194,7 +215,7 @@ def _unit(a: Vec) -> Vec:
 
 
 def _acos(x: Any) -> Any:
-    return np.arccos(x)  # NaN outside [-1, 1], as the scalar helper
+    return _libm(_ACOS, x)  # NaN outside [-1, 1], as the scalar helper
 
 
 def _sign(x: Any) -> Any:
@@ -256,7 +277,7 @@ def _intersect_segment_plane(pt1: Vec, pt2: Vec, normal: Vec, d: Any) -> tuple[V
 def _rotate_z(angle: Any, v: Vec) -> Vec:
     """_rotate(_DN, angle, v): the axis is the unit z axis (k = (0, 0, 1) exactly)."""
     k = (0.0, 0.0, 1.0)
-    c, s = np.cos(angle), np.sin(angle)
+    c, s = _libm(_COS, angle), _libm(_SIN, angle)
     kxv = _cross(k, v)
     kdv = _dot(k, v)
     return (
@@ -442,7 +463,7 @@ def _cylinder_spiral(radius: float, p1: Vec, p2: Vec, r1: Vec, r2: Vec, far_side
         axial_dist = _norm(axial_vec)
         uu = _mul(1.0 / radius, _sub(c1, r1a))
         vv = _mul(1.0 / radius, _sub(c2, r2a))
-        theta = np.arctan2(_cross(uu, vv)[2], _dot(uu, vv))
+        theta = _libm(_ATAN2, _cross(uu, vv)[2], _dot(uu, vv))
         theta = np.where(far, 2.0 * math.pi - theta, theta)
         x = radius * theta
         length = np.sqrt(x * x + axial_dist * axial_dist)
