@@ -1,7 +1,8 @@
 """Batched path lengths (gaitflow.muscles.batch) against the scalar path_length and OpenSim.
 
-The batched code is the scalar algorithm over arrays; it must give the same length for every
-pose (measured: <= 1e-15 m on the shipped models, <= 1e-13 m on random wraps)."""
+The batched code is the scalar algorithm over arrays, with the same operations in the same order
+and the C library's transcendental functions: it gives the same length for every pose, to the
+last bit (moment arms are central differences of these lengths, so bits matter)."""
 
 from __future__ import annotations
 
@@ -47,7 +48,7 @@ def test_batched_lengths_match_opensim_and_scalar(key: str, opensim_states: dict
                            for st in states])
         worst_ref = max(worst_ref, float(np.abs(lengths - ref).max()))
         worst_scalar = max(worst_scalar, float(np.abs(lengths - scalar).max()))
-    assert worst_ref < 1e-9 and worst_scalar < 1e-12, (worst_ref, worst_scalar)
+    assert worst_ref < 1e-9 and worst_scalar == 0.0, (worst_ref, worst_scalar)
     # rows: any subset, in any order, gives the same values
     rows = np.arange(poses.n)[::-2]
     for muscle in list(paths)[:5]:
@@ -87,7 +88,7 @@ def test_batched_random_wraps_match_scalar(quadrant: str, second_wrap: bool, kin
                        for k in range(n)])
     straight = np.linalg.norm(p1 - p2, axis=1)
     assert (np.abs(scalar - straight) > 1e-9).sum() > n // 10  # many segments wrap
-    np.testing.assert_allclose(lengths, scalar, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(lengths, scalar)
 
 
 def test_unimplemented_surface_is_still_an_error() -> None:
