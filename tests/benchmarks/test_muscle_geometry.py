@@ -29,9 +29,9 @@ import numpy as np
 from gaitflow.config import load_yaml, read_subject_sheet, validate_config
 from gaitflow.io import write_parquet
 from gaitflow.kinematics.stages import run_inverse_kinematics
-from gaitflow.model.stages import build_subject_model, write_subject_model
 from gaitflow.muscles.stages import run_muscle_geometry, write_muscle_geometry
 from gaitflow.muscles.store import load_muscles, save_muscles
+from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
 from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 
 ROOT = Path(__file__).resolve().parents[2]
