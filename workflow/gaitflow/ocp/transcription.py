@@ -16,10 +16,16 @@ Transcriptions (h = T / N):
 
 Variables are scaled by their nominal values (x = nominal * x~) and defects by the state
 nominals, so IPOPT works on quantities of order one.
+
+Derivatives are taken per collocation point (one SX function of a point, its Jacobian and its
+Lagrangian Hessian, mapped over the points and assembled by the chain rule), and the NLP's
+functions are compiled to C and cached on disk under a key of their content
+(:mod:`gaitflow.ocp.compiled`); see :meth:`OCP.build`.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
@@ -30,6 +36,8 @@ import numpy as np
 import pandas as pd
 
 __all__ = ["OCP", "SolveReport", "Solution"]
+
+log = logging.getLogger(__name__)
 
 SCHEMES = ("trapezoidal", "hermite-simpson")
 
@@ -62,7 +70,7 @@ class SolveReport:
     wall_time_s: float
     objective: float
     max_constraint_violation: float
-    extra: dict[str, float] = field(default_factory=dict)
+    extra: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
         d = {k: getattr(self, k) for k in ("status", "success", "iterations", "wall_time_s", "objective",
@@ -121,6 +129,12 @@ class OCP:
         self._endpoint_costs: list[Callable] = []
         self._endpoint_constraints: list[tuple[Callable, np.ndarray, np.ndarray, str]] = []
         self._solver = None
+        # set by build(): its wall time, whether the NLP functions are compiled C, and whether the
+        # compiled library came from the on-disk cache
+        self.build_s: float | None = None
+        self.compiled = False
+        self.cached_build = False
+        self.library = None
 
     # ---- declaration ----------------------------------------------------------------------
 
@@ -216,9 +230,35 @@ class OCP:
 
     # ---- build -----------------------------------------------------------------------------
 
-    def build(self, *, ipopt: Mapping[str, Any] | None = None, expand: bool = True) -> None:
+    def build(self, *, ipopt: Mapping[str, Any] | None = None, expand: bool = False,
+              compiled: bool | None = None, derivatives: str = "blocks") -> None:
         """Transcribe once into an IPOPT solver (reused by every :meth:`solve`); ``ipopt`` options
-        override the defaults (tol 1e-6, adaptive barrier, MUMPS, quiet)."""
+        override the defaults (tol 1e-6, adaptive barrier, MUMPS, quiet).
+
+        Derivatives per node (``derivatives="blocks"``, the default): one SX function per
+        collocation point (dynamics, Lagrange integrand and path constraints together, common
+        subexpressions merged) of the point's scaled states and controls (and the final time when
+        it is free); its Jacobian and its Lagrangian Hessian (upper triangle) are SX functions of one
+        point, mapped over the points and assembled by the chain rule with the derivatives of the
+        outer graph (defects, quadrature weights, endpoint terms: linear algebra of few
+        operations) into IPOPT's sparse Jacobian and Hessian, as the force-sharing DirectSolver
+        does for static frames. ``derivatives="graph"``: CasADi derives the MX graph of the mapped
+        node function (map of per-node forward/reverse derivatives; larger generated code).
+
+        ``compiled`` (default: when a C compiler is found): the NLP functions and derivatives are
+        generated as C, compiled and cached on disk under a key of the NLP's content (see
+        :mod:`gaitflow.ocp.compiled`); a second build of the same problem loads the cached library
+        (``cached_build``). ``compiled=False``, or no compiler (logged warning): CasADi's virtual
+        machine. ``expand=True``: the former engine (the whole NLP expanded into one SX graph and
+        derived as a whole; slow to build, kept as a reference), never compiled.
+
+        Attributes for benchmarks: ``build_s``, ``compiled``, ``cached_build``, ``build_timings``
+        (the first three also in every :class:`SolveReport`'s ``extra``)."""
+        from gaitflow.ocp import compiled as cmod
+
+        if derivatives not in ("blocks", "graph"):
+            raise ValueError(f"derivatives must be 'blocks' or 'graph', got {derivatives!r}")
+        build_start = time.perf_counter()
         if self._dynamics is None:
             raise ValueError("no dynamics declared")
         nx, nu, n = self.nx, self.nu, self.n
@@ -232,26 +272,57 @@ class OCP:
         missing = [b.name for b in self._states if b.name not in fdict]
         if missing:
             raise ValueError(f"dynamics give no derivative for states {missing}")
-        f = ca.Function("f", [xs, us, p, r, t], [self._cat(self._states, fdict)])
-        lag = ca.Function("l", [xs, us, p, r, t], [sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))])
-        path_fns = [ca.Function(f"g_{name}", [xs, us, p, r, t], [_column(g(xd, ud, t))])
-                    for g, _, _, name in self._path]
-
+        np_, nr = p.shape[0], r.shape[0]
         hs = self.scheme == "hermite-simpson"
         n_pts = 2 * n + 1 if hs else n + 1  # HS: mesh points and midpoints interleaved
-        xt = ca.MX.sym("X", nx, n_pts)
-        ut = ca.MX.sym("U", nu, n_pts)
-        tf = ca.MX.sym("T") if self.free_time else ca.MX(float(self.final_time))
-        pm = ca.MX.sym("p", p.shape[0] + r.shape[0] * n_pts)
-        p_global = pm[: p.shape[0]]
-        R = ca.reshape(pm[p.shape[0]:], r.shape[0], n_pts)  # noqa: N806
+        mesh_points = list(range(0, n_pts, 2 if hs else 1))
+
+        # ---- per-point functions of the scaled point variables z = (x~, u~[, T]) -----------------
+        nz = nx + nu + (1 if self.free_time else 0)
+        zs, tau_s = ca.SX.sym("z", nz), ca.SX.sym("tau")
+        x_of_z = ca.DM(x_nom) * zs[:nx] if nx else zs[:nx]
+        u_of_z = ca.DM(u_nom) * zs[nx:nx + nu] if nu else zs[nx:nx + nu]
+        t_of_z = (zs[nz - 1] if self.free_time else float(self.final_time)) * tau_s
+        path_exprs = [_column(g(xd, ud, t)) for g, _, _, _ in self._path]
+        main_outs = [ca.SX(self._cat(self._states, fdict)),
+                     ca.SX(sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))), *path_exprs]
+        path_sizes = [e.shape[0] for e in path_exprs]
+        groups = [("node", main_outs, list(range(n_pts)))]
+        if self._mesh_integrals:
+            groups.append(("node_mesh", [ca.SX(sum((l(xd, ud, t) for l in self._mesh_integrals), ca.SX(0)))],
+                           mesh_points))
+        node_fns = []
+        for name, outs, points in groups:
+            raw = ca.Function(f"{name}_raw", [xs, us, p, r, t], [ca.vertcat(*outs)])
+            expr = raw(x_of_z, u_of_z, p, r, t_of_z)
+            # one function per point: the dynamics residual and a GRF tracking term share their
+            # contact forces; cse merges such repeated subexpressions
+            if not expand:
+                expr = ca.cse(expr)
+            node_fns.append((ca.Function(name, [zs, p, r, tau_s], [expr]), points))
+
+        # ---- the outer graph: decision variables and node outputs -> objective, constraints ------
+        n_dec = (nx + nu) * n_pts + (1 if self.free_time else 0)
+        n_out = [int(fn.size1_out(0)) for fn, _ in node_fns]
+        w = ca.MX.sym("w", n_dec + sum(m * len(pts) for m, (_, pts) in zip(n_out, node_fns, strict=True)))
+        decision = w[:n_dec]
+        pm = ca.MX.sym("p", np_ + nr * n_pts)
+        node_values, k = [], n_dec
+        for m, (_, pts) in zip(n_out, node_fns, strict=True):
+            node_values.append(ca.reshape(w[k:k + m * len(pts)], m, len(pts)))
+            k += m * len(pts)
+        xt = ca.reshape(decision[:nx * n_pts], nx, n_pts)
+        ut = ca.reshape(decision[nx * n_pts:(nx + nu) * n_pts], nu, n_pts)
+        tf = decision[n_dec - 1] if self.free_time else ca.MX(float(self.final_time))
+        p_global = pm[:np_]
         X = ca.DM(x_nom) * xt if nx else xt  # noqa: N806
         U = ca.DM(u_nom) * ut if nu else ut  # noqa: N806
-        tau = np.linspace(0.0, 1.0, n_pts)
-        times = tf * ca.DM(tau).T
-        P = ca.repmat(p_global, 1, n_pts)  # noqa: N806
-        F = f.map(n_pts)(X, U, P, R, times)  # noqa: N806
-        L = lag.map(n_pts)(X, U, P, R, times)  # noqa: N806
+        main = node_values[0]
+        F, L = main[:nx, :], main[nx, :]  # noqa: N806
+        path_values, k = [], nx + 1
+        for size in path_sizes:
+            path_values.append(main[k:k + size, :])
+            k += size
         h = tf / n
         g, lbg, ubg = [], [], []
         scale = ca.DM(x_nom)
@@ -282,15 +353,10 @@ class OCP:
             weights[[0, -1]] = 0.5
             objective = h * ca.mtimes(L, ca.DM(weights))
         if self._mesh_integrals:
-            mesh_lag = ca.Function("l_mesh", [xs, us, p, r, t], [sum((l(xd, ud, t) for l in self._mesh_integrals),
-                                                                      ca.SX(0))])
-            nodes = list(range(0, n_pts, 2 if hs else 1))
             trapezoid = np.ones(n + 1)
             trapezoid[[0, -1]] = 0.5
-            values = mesh_lag.map(n + 1)(X[:, nodes], U[:, nodes], P[:, nodes], R[:, nodes], times[:, nodes])
-            objective = objective + h * ca.mtimes(values, ca.DM(trapezoid))
-        for fn, (_, lo, hi, _) in zip(path_fns, self._path, strict=True):
-            values = fn.map(n_pts)(X, U, P, R, times)
+            objective = objective + h * ca.mtimes(node_values[1], ca.DM(trapezoid))
+        for values, (_, lo, hi, _) in zip(path_values, self._path, strict=True):
             g.append(ca.vec(values))
             m = values.shape[0]
             lbg.append(np.tile(np.broadcast_to(lo, (m,)), n_pts))
@@ -308,24 +374,165 @@ class OCP:
             g.append(value)
             lbg.append(np.broadcast_to(lo, (value.shape[0],)).copy())
             ubg.append(np.broadcast_to(hi, (value.shape[0],)).copy())
-        decision = ca.vertcat(ca.vec(xt), ca.vec(ut), *([tf] if self.free_time else []))
-        g_all = ca.vertcat(*g)
-        nlp = {"x": decision, "p": pm, "f": objective, "g": g_all}
-        # expand: the mapped MX graph becomes one SX graph (slower to build, much faster to evaluate,
-        # which pays off when a problem is solved many times)
+        g_outer = ca.vertcat(*g)
+
+        # ---- the NLP: node outputs of the decision variables put into the outer graph -----------
+        x_mx, p_mx = ca.MX.sym("x", n_dec), ca.MX.sym("p", pm.shape[0])
+        xt_mx = ca.reshape(x_mx[:nx * n_pts], nx, n_pts)
+        ut_mx = ca.reshape(x_mx[nx * n_pts:(nx + nu) * n_pts], nu, n_pts)
+        z_all = ca.vertcat(xt_mx, ut_mx, *([ca.repmat(x_mx[n_dec - 1], 1, n_pts)] if self.free_time else []))
+        r_all = ca.reshape(p_mx[np_:], nr, n_pts)
+        p_all = ca.repmat(p_mx[:np_], 1, n_pts)
+        tau_all = ca.DM(np.linspace(0.0, 1.0, n_pts)).T
+        args = []  # per group: the mapped function's inputs on its points
+        for fn, pts in node_fns:
+            idx = pts if len(pts) < n_pts else slice(None)
+            args.append((z_all[:, idx], p_all[:, idx], r_all[:, idx], tau_all[:, idx]))
+        outer = ca.Function("outer", [w, pm], [objective, g_outer])
+        w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a)) for (fn, pts), a in zip(node_fns, args, strict=True)])
+        f_nlp, g_nlp = outer(w_actual, p_mx)
+        nlp = {"x": x_mx, "p": p_mx, "f": f_nlp, "g": g_nlp}
         opts = {"ipopt.tol": 1e-6, "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000, "expand": expand}
+                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000,
+                "calc_lam_p": False}  # lam_p (parameter sensitivities) unused: no nlp_grad needed
         opts.update(dict(ipopt or {}))
-        self._solver = ca.nlpsol("solver", "ipopt", nlp, opts)
-        # warm re-solves (IOC, sweeps): a second solver on the same NLP that starts from the given
-        # primal-dual point with a small barrier parameter, built on first use
-        self._nlp, self._opts, self._warm_solver = nlp, opts, None
+        opts.pop("expand", None)
+        self._nlp, self._warm_solver = nlp, None
         self._lbg, self._ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._n_pts = n_pts
         self._x_nom, self._u_nom = x_nom, u_nom
-        self._g_fn = ca.Function("g", [decision, pm], [g_all])
         self._f_fn = None  # the objective alone, made on the first objective() call
+        self.build_timings: dict[str, float] = {"symbolic_s": time.perf_counter() - build_start}
+        self.cached_build, self.compiled, self.library, self.cache_key = False, False, None, None
+        want = (compiled is None or compiled) and not expand
+        cc = cmod.compiler() if want else None
+        if want and cc is None:
+            log.warning("no C compiler found (or GAITFLOW_COMPILE=0): the NLP runs in CasADi's virtual machine")
+
+        def functions() -> dict[str, ca.Function]:
+            start = time.perf_counter()
+            fns = (self._block_derivatives(nlp, outer, w, pm, node_fns, args, n_dec) if derivatives == "blocks"
+                   else self._graph_derivatives(nlp))
+            self.build_timings["derive_s"] = time.perf_counter() - start
+            return fns
+
+        if expand:
+            # the former engine: the mapped MX graph expanded into one SX graph, derived as a whole
+            self._opts, self._source = {**opts, "expand": True}, nlp
+            self._g_fn = ca.Function("g", [x_mx, p_mx], [g_nlp])
+        elif cc is not None:
+            start = time.perf_counter()
+            key = cmod.nlp_key(ca.Function("nlp", [x_mx, p_mx], [f_nlp, g_nlp], ["x", "p"], ["f", "g"]),
+                               extra=(derivatives,))
+            self.build_timings["key_s"] = time.perf_counter() - start
+            self.cache_key = key
+            try:
+                library, self.cached_build, timings = cmod.compiled_nlp_library(functions, key, cc=cc)
+            except (RuntimeError, OSError) as error:  # a broken compiler: run in the virtual machine
+                log.warning("compiling the NLP failed, running it in CasADi's virtual machine: %s", error)
+                cc = None
+            else:
+                self.build_timings.update(timings)
+                self.compiled, self.library = True, library
+                self._opts, self._source = opts, str(library)
+                self._g_fn = ca.external("nlp_g", str(library))
+        if not expand and cc is None:
+            fns = functions()
+            custom = {"grad_f": fns["nlp_grad_f"], "jac_g": fns["nlp_jac_g"], "hess_lag": fns["nlp_hess_l"]}
+            self._opts, self._source = {**opts, **(custom if derivatives == "blocks" else {})}, nlp
+            self._g_fn = fns["nlp_g"]
+        start = time.perf_counter()
+        self._solver = ca.nlpsol("solver", "ipopt", self._source, self._opts)
+        self.build_timings["nlpsol_s"] = time.perf_counter() - start
         self._bounds()
+        self.build_s = time.perf_counter() - build_start
+
+    @staticmethod
+    def _graph_derivatives(nlp: Mapping[str, Any]) -> dict[str, ca.Function]:
+        """IPOPT's functions with the derivatives CasADi takes of the whole MX graph."""
+        solver = ca.nlpsol("nlp", "ipopt", dict(nlp), {"print_time": False})
+        fns = {name: solver.get_function(name) for name in ("nlp_f", "nlp_g", "nlp_grad", "nlp_grad_f", "nlp_jac_g",
+                                                             "nlp_hess_l")}
+        return {"nlp": ca.Function("nlp", [nlp["x"], nlp["p"]], [nlp["f"], nlp["g"]], ["x", "p"], ["f", "g"]), **fns}
+
+    @staticmethod
+    def _block_derivatives(nlp: Mapping[str, Any], outer: ca.Function, w: ca.MX, pm: ca.MX,
+                           node_fns: list[tuple[ca.Function, list[int]]], args: list[tuple], n_dec: int
+                           ) -> dict[str, ca.Function]:
+        """IPOPT's functions (objective, constraints, gradient, Jacobian, upper-triangular Lagrangian
+        Hessian) from per-node derivative blocks and the outer graph's derivatives.
+
+        With w = (x, N) the decision variables and the node outputs N(x) (each point's output
+        depends on that point's z = S_k x only), the NLP is F(w(x)) of the outer graph F:
+        dg/dx = G_x + G_N B S with B = blockdiag(dN_k/dz_k), and the Lagrangian Hessian is
+        A' H_ww A + S' blockdiag(sum_j c_kj d2 N_kj/dz_k2) S with A = (I; B S) and c = dL/dN
+        the outer graph's multipliers of the node outputs. S is a selection in the order of x
+        within each block, so the upper triangle of each node's Hessian lands in the upper triangle."""
+        x, p = nlp["x"], nlp["p"]
+        f_out, g_out = outer(w, pm)
+        lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_out.shape[0])
+        lag = lam_f * f_out + ca.dot(lam_g, g_out)
+        outer_grad_f = ca.Function("outer_grad_f", [w, pm], [ca.gradient(f_out, w)])
+        outer_jac_g = ca.Function("outer_jac_g", [w, pm], [ca.jacobian(g_out, w)])
+        outer_hess = ca.Function("outer_hess", [w, pm, lam_f, lam_g], [ca.gradient(lag, w), ca.triu(ca.hessian(lag, w)[0])])
+        # per node: values, Jacobian, Lagrangian Hessian (upper triangle) of one point
+        blocks_j, blocks_h, selections, values = [], [], [], []
+        for (fn, pts), a in zip(node_fns, args, strict=True):
+            zs, ps, rs, ts = (ca.SX.sym(nm, *fn.sparsity_in(i).shape) for i, nm in enumerate(("z", "p", "r", "tau")))
+            out = fn(zs, ps, rs, ts)
+            cs = ca.SX.sym("c", out.shape[0])
+            jac = ca.Function(f"{fn.name()}_jac", [zs, ps, rs, ts], [out, ca.jacobian(out, zs)])
+            hess = ca.Function(f"{fn.name()}_hess", [zs, ps, rs, ts, cs], [ca.triu(ca.hessian(ca.dot(cs, out), zs)[0])])
+            m = len(pts)
+            n_val, jac_all = jac.map(m)(*a)
+            blocks_j.append((jac_all, jac.sparsity_out(1), m))
+            blocks_h.append((hess, hess.sparsity_out(0), m))
+            values.append(ca.vec(n_val))
+            # S_k: the rows of x behind each point's z (a constant selection)
+            selections.append(ca.Function("S", [x], [ca.jacobian(ca.vec(a[0]), x)])(np.zeros(x.shape[0])))
+
+        def diag(mapped: Any, one: ca.Sparsity, m: int) -> Any:
+            return ca.sparsity_cast(mapped, ca.diagcat(*[one] * m))
+
+        w_actual = ca.vertcat(x, *values)
+        lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_out.shape[0])
+        f_v, g_v = outer(w_actual, p)
+        grad_f_w, jac_g_w = outer_grad_f(w_actual, p), outer_jac_g(w_actual, p)
+        grad_l_w, hess_w = outer_hess(w_actual, p, lf, lg)
+        # B S: d(node outputs)/dx, stacked over groups
+        bs = ca.vertcat(*[ca.mtimes(diag(jall, one, m), sel) for (jall, one, m), sel in
+                          zip(blocks_j, selections, strict=True)])
+        a_mat = ca.vertcat(ca.MX(ca.DM.eye(n_dec)), bs)  # dw/dx
+        grad_f = grad_f_w[:n_dec] + ca.mtimes(bs.T, grad_f_w[n_dec:])
+        jac_g = jac_g_w[:, :n_dec] + ca.mtimes(jac_g_w[:, n_dec:], bs)
+        # Hessian: the outer graph's curvature through A, plus each node's curvature weighted by c
+        hess_full = hess_w + hess_w.T - ca.diag(ca.diag(hess_w))  # symmetric from its upper triangle
+        hess = ca.triu(ca.mtimes(a_mat.T, ca.mtimes(hess_full, a_mat))) if hess_full.nnz() else ca.MX(n_dec, n_dec)
+        c_all, k = grad_l_w[n_dec:], 0
+        for ((hess_fn, one, m), sel), (fn, pts), a in zip(zip(blocks_h, selections, strict=True), node_fns, args,
+                                                          strict=True):
+            size = int(fn.size1_out(0)) * m
+            c = ca.reshape(c_all[k:k + size], int(fn.size1_out(0)), m)
+            k += size
+            blocks = diag(hess_fn.map(m)(*a, c), one, m)
+            hess = hess + ca.mtimes(sel.T, ca.mtimes(blocks, sel))
+        hess = ca.triu(hess)
+        # nlp_grad (IPOPT's interface wants it; used for lam_p): d(lam_f f + lam_g' g)/dp by
+        # reverse mode through the mapped nodes
+        gamma = lf * nlp["f"] + ca.dot(lg, nlp["g"])
+        grad_p = ca.gradient(gamma, p)
+        grad_x = lf * grad_f + ca.mtimes(jac_g.T, lg)
+        return {
+            "nlp": ca.Function("nlp", [x, p], [f_v, g_v], ["x", "p"], ["f", "g"]),
+            "nlp_grad": ca.Function("nlp_grad", [x, p, lf, lg], [f_v, g_v, grad_x, grad_p],
+                                    ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
+            "nlp_f": ca.Function("nlp_f", [x, p], [f_v], ["x", "p"], ["f"]),
+            "nlp_g": ca.Function("nlp_g", [x, p], [g_v], ["x", "p"], ["g"]),
+            "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [f_v, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g_v, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+            "nlp_hess_l": ca.Function("nlp_hess_l", [x, p, lf, lg], [hess], ["x", "p", "lam_f", "lam_g"],
+                                      ["triu_hess_gamma_x_x"]),
+        }
 
     def _bounds(self) -> None:
         lx = np.concatenate([b.lower / b.nominal for b in self._states])
@@ -420,7 +627,8 @@ class OCP:
         if self._solver is None:
             self.build()
         if self._f_fn is None:
-            self._f_fn = ca.Function("f", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"]])
+            self._f_fn = (ca.external("nlp_f", str(self.library)) if self.compiled
+                          else ca.Function("f", [self._nlp["x"], self._nlp["p"]], [self._nlp["f"]]))
         x = motion.raw["x"] if isinstance(motion, Solution) and "x" in motion.raw else self.initial_guess(motion)
         return float(self._f_fn(x, self._pack_parameters(parameters)))
 
@@ -440,13 +648,13 @@ class OCP:
                 opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
                              "ipopt.warm_start_bound_push": 1e-8, "ipopt.warm_start_mult_bound_push": 1e-8,
                              "ipopt.warm_start_slack_bound_push": 1e-8})
-                self._warm_solver = ca.nlpsol("solver_warm", "ipopt", self._nlp, opts)
+                self._warm_solver = ca.nlpsol("solver_warm", "ipopt", self._source, opts)
             solver = self._warm_solver
         else:
             args["x0"] = self.initial_guess(guess, final_time_guess)
-        start = time.perf_counter()
+        start, cpu_start = time.perf_counter(), time.process_time()
         out = solver(**args)
-        wall = time.perf_counter() - start
+        wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
         stats = solver.stats()
         x = np.array(out["x"]).ravel()
         gval = np.array(self._g_fn(x, pvec)).ravel()
@@ -459,6 +667,8 @@ class OCP:
         timing = {k: float(v) for k, v in stats.items() if k.startswith("t_wall_nlp_") and isinstance(v, float | int)}
         report.extra.update(timing)
         report.extra["t_wall_ipopt_internal"] = max(0.0, wall - sum(timing.values()))
+        report.extra.update({"cpu_time_s": cpu, "build_s": self.build_s, "compiled": self.compiled,
+                             "cached_build": self.cached_build})
         sol = self._unpack(x, report)
         sol.raw = {"x": x, "lam_g": np.array(out["lam_g"]).ravel(), "lam_x": np.array(out["lam_x"]).ravel()}
         if extra_report is not None:

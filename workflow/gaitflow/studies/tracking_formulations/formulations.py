@@ -278,13 +278,14 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
                       error_bounds: tuple[float, float] = (0.01, np.radians(5.0)),
                       weights: Mapping[str, float] | None = None, reaction_bounds: tuple[float, float] = (3000.0, 1000.0),
                       measured: Sequence[str] = (), ipopt: Mapping[str, Any] | None = None,
-                      expand: bool = True) -> FormulationProblem:
+                      expand: bool = False) -> FormulationProblem:
     """Build one formulation on the window of ``reference`` (its duration, markers and loads).
 
     ``error_bounds`` = (m, rad) around the IK coordinates; ``weights`` (defaults 1): ``tracking``
     (markers or coordinates), ``reactions`` (C, D) and ``smoothing`` (acceleration or jerk);
     ``reaction_bounds`` = |force| (N) and |moment| (N m) bounds of GR controls; ``measured``: loads
-    applied as measured even in C and D (e.g. a prescribed crutch load)."""
+    applied as measured even in C and D (e.g. a prescribed crutch load). ``expand``: the engine's
+    former whole-NLP SX expansion (see :meth:`OCP.build`) instead of its compiled per-node derivatives."""
     import time as _time
 
     start = _time.perf_counter()

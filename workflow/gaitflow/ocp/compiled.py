@@ -1,0 +1,129 @@
+"""Compiled NLP functions for IPOPT, cached on disk under a key of the NLP's content.
+
+:func:`compiled_nlp_library` turns an ``nlpsol`` problem (MX graph of mapped per-node SX
+functions) into a shared library with ``nlp_f``, ``nlp_g``, ``nlp_grad_f``, ``nlp_jac_g`` and
+``nlp_hess_l`` (CasADi's code generation of the solver's dependencies, compiled with the system C
+compiler), which ``ca.nlpsol(name, "ipopt", path, opts)`` loads.
+
+The key is the SHA-256 of the serialized NLP function (objective and constraints of the decision
+variables and parameters: every per-node function, the mesh, the scheme and the scaling are in
+it), the CasADi version, the compiler command and :data:`ENGINE_VERSION`; it is computed before
+any derivative is taken, so that a cached build costs the symbolic model and the hash only. The
+library is written to a temporary file and renamed into place (atomic on one file system), so
+parallel jobs never load a half-written library; two jobs building the same key both compile and
+the last rename wins, with identical content.
+
+Cache directory: ``$GAITFLOW_CACHE_DIR`` or ``~/.cache/gaitflow/casadi`` (outside git). Without
+a C compiler (or with ``GAITFLOW_COMPILE=0``) callers fall back to CasADi's virtual machine.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import os
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+
+import casadi as ca
+
+__all__ = ["CFLAGS", "ENGINE_VERSION", "cache_dir", "compiled_nlp_library", "compiler", "nlp_key"]
+
+log = logging.getLogger(__name__)
+
+#: Bump when the generated functions change for the same NLP (the key also hashes the source of
+#: this module and of :mod:`gaitflow.ocp.transcription`, which assemble them).
+ENGINE_VERSION = "1"
+#: Compiler flags. Measured on torque-driven track_2d (25 Hermite-Simpson intervals, 2.3 MB of C,
+#: gcc 12, CPU s): -O0 compiles in 1.5 s, -O1 in 7.9 s, -O2 in 13.9 s (register allocation of the
+#: long straight-line node derivatives dominates); -O1 evaluates the Jacobian and Hessian 2x faster
+#: than -O0 (0.57 / 0.86 ms against 1.15 / 1.69 ms), which is < 0.1 s over a solve's ~100
+#: iterations: -O0 wins until a problem is re-solved hundreds of times. ``$GAITFLOW_CFLAGS``
+#: overrides (e.g. "-O1" for long IOC runs); it is part of the key.
+CFLAGS: tuple[str, ...] = tuple(os.environ.get("GAITFLOW_CFLAGS", "-O0").split()) + ("-fPIC", "-shared")
+
+_SOURCES = ("compiled.py", "transcription.py")
+
+
+def _source_digest() -> str:
+    h = hashlib.sha256()
+    for name in _SOURCES:
+        h.update((Path(__file__).parent / name).read_bytes())
+    return h.hexdigest()
+
+
+def cache_dir() -> Path:
+    """``$GAITFLOW_CACHE_DIR`` or ``~/.cache/gaitflow/casadi``."""
+    env = os.environ.get("GAITFLOW_CACHE_DIR")
+    return Path(env) if env else Path.home() / ".cache" / "gaitflow" / "casadi"
+
+
+def compiler() -> str | None:
+    """The C compiler (``$CC``, else gcc/cc on the path), or None (also with ``GAITFLOW_COMPILE=0``)."""
+    if os.environ.get("GAITFLOW_COMPILE", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    for name in (os.environ.get("CC"), "gcc", "cc"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+def nlp_key(nlp_function: ca.Function, extra: Sequence[str] = ()) -> str:
+    """SHA-256 of the serialized NLP function, CasADi's version, the compile flags, the engine's
+    source and ``extra``."""
+    h = hashlib.sha256()
+    for part in (ENGINE_VERSION, ca.__version__, " ".join(CFLAGS), _source_digest(), *extra):
+        h.update(part.encode())
+        h.update(b"\0")
+    h.update(nlp_function.serialize().encode())
+    return h.hexdigest()
+
+
+def compiled_nlp_library(functions: Callable[[], Mapping[str, ca.Function]], key: str, *,
+                         directory: Path | None = None, cc: str | None = None) -> tuple[Path, bool, dict]:
+    """The shared library of the NLP's functions for IPOPT under ``key``: (path, cached, timings).
+
+    On a cache miss ``functions()`` gives the functions to compile (``nlp_f``, ``nlp_g``,
+    ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``: the names ``nlpsol`` looks for in a library),
+    generated as one C file and compiled by ``cc`` with :data:`CFLAGS`; timings then has
+    ``codegen_s`` and ``compile_s``."""
+    directory = Path(directory) if directory is not None else cache_dir()
+    library = directory / f"nlp_{key[:40]}.so"
+    if library.exists():
+        return library, True, {}
+    cc = cc or compiler()
+    if cc is None:
+        raise RuntimeError("no C compiler")
+    fns = functions()
+    directory.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as tmp:
+        start = time.perf_counter()
+        name = f"nlp_{key[:16]}"
+        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
+        for fn in fns.values():
+            gen.add(fn)
+        source = Path(gen.generate(tmp + os.sep))
+        timings["codegen_s"] = time.perf_counter() - start
+        start = time.perf_counter()
+        partial = Path(tmp) / f"{name}.so"
+        result = subprocess.run([cc, *CFLAGS, str(source), "-o", str(partial), "-lm"], capture_output=True, text=True,
+                                check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"compiling {source.name} failed:\n{result.stderr[-4000:]}")
+        timings["compile_s"] = time.perf_counter() - start
+        timings["source_mb"] = source.stat().st_size / 1e6
+        if os.environ.get("GAITFLOW_KEEP_SOURCE"):  # debugging: keep the generated C
+            shutil.copyfile(source, Path(os.environ["GAITFLOW_KEEP_SOURCE"]) / source.name)
+        fd, staged = tempfile.mkstemp(dir=directory, prefix=f".{library.stem}-", suffix=".so")
+        os.close(fd)
+        shutil.copyfile(partial, staged)
+        os.chmod(staged, 0o755)
+        os.replace(staged, library)  # atomic: readers see no file or the whole new one
+    log.info("compiled NLP library %s (codegen %.1f s, compile %.1f s, %.1f MB of C)", library.name,
+             timings["codegen_s"], timings["compile_s"], timings["source_mb"])
+    return library, False, timings
