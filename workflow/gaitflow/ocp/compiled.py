@@ -19,6 +19,7 @@ a C compiler (or with ``GAITFLOW_COMPILE=0``) callers fall back to CasADi's virt
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import logging
 import os
@@ -49,7 +50,9 @@ CFLAGS: tuple[str, ...] = tuple(os.environ.get("GAITFLOW_CFLAGS", "-O0").split()
 _SOURCES = ("compiled.py", "transcription.py")
 
 
+@functools.cache
 def _source_digest() -> str:
+    """The engine's source as imported (read once: a process keys its libraries by the code it runs)."""
     h = hashlib.sha256()
     for name in _SOURCES:
         h.update((Path(__file__).parent / name).read_bytes())

@@ -233,7 +233,8 @@ class OCP:
     def build(self, *, ipopt: Mapping[str, Any] | None = None, expand: bool = False,
               compiled: bool | None = None, derivatives: str = "blocks") -> None:
         """Transcribe once into an IPOPT solver (reused by every :meth:`solve`); ``ipopt`` options
-        override the defaults (tol 1e-6, adaptive barrier, MUMPS, quiet).
+        override the defaults (tol 1e-6, adaptive barrier, MUMPS with pivot tolerance 1e-4, quiet;
+        exact Hessian).
 
         Derivatives per node (``derivatives="blocks"``, the default): one SX function per
         collocation point (dynamics, Lagrange integrand and path constraints together, common
@@ -392,9 +393,15 @@ class OCP:
         w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a)) for (fn, pts), a in zip(node_fns, args, strict=True)])
         f_nlp, g_nlp = outer(w_actual, p_mx)
         nlp = {"x": x_mx, "p": p_mx, "f": f_nlp, "g": g_nlp}
+        # mumps_pivtol 1e-4 (IPOPT's default 1e-6): the gait KKT systems are ill-conditioned (track_2d:
+        # constraint Jacobian singular values 5e-5..6e2, reduced Hessian eigenvalues 2e-7..0.4), and
+        # with the default pivot tolerance MUMPS reports a wrong inertia, so that IPOPT regularises
+        # the Hessian (delta_w ~ 1e-3) on steps that need none and crawls: track_2d at 50 intervals
+        # 119 -> 47 iterations, predict_2d at 15 nodes 323 -> 110 (1e-3 and 1e-5 alike, 1e-2 slower);
+        # the same solutions at 25 and 50 intervals
         opts = {"ipopt.tol": 1e-6, "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000,
-                "calc_lam_p": False}  # lam_p (parameter sensitivities) unused: no nlp_grad needed
+                "ipopt.mumps_pivtol": 1e-4, "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000,
+                "calc_lam_p": False}  # lam_p (parameter sensitivities) unused
         opts.update(dict(ipopt or {}))
         opts.pop("expand", None)
         self._nlp, self._warm_solver = nlp, None
