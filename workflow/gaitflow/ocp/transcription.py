@@ -233,8 +233,8 @@ class OCP:
     def build(self, *, ipopt: Mapping[str, Any] | None = None, expand: bool = False,
               compiled: bool | None = None, derivatives: str = "blocks") -> None:
         """Transcribe once into an IPOPT solver (reused by every :meth:`solve`); ``ipopt`` options
-        override the defaults (tol 1e-6, adaptive barrier, MUMPS with pivot tolerance 1e-4, quiet;
-        exact Hessian).
+        override the defaults (tol 1e-6, adaptive barrier, MUMPS with pivot tolerance 1e-4, no
+        permuting scaling and METIS ordering, quiet; exact Hessian).
 
         Derivatives per node (``derivatives="blocks"``, the default): one SX function per
         collocation point (dynamics, Lagrange integrand and path constraints together, common
@@ -398,9 +398,13 @@ class OCP:
         # with the default pivot tolerance MUMPS reports a wrong inertia, so that IPOPT regularises
         # the Hessian (delta_w ~ 1e-3) on steps that need none and crawls: track_2d at 50 intervals
         # 119 -> 47 iterations, predict_2d at 15 nodes 323 -> 110 (1e-3 and 1e-5 alike, 1e-2 slower);
-        # the same solutions at 25 and 50 intervals
+        # the same solutions at 25 and 50 intervals. MUMPS without its column permutation/scaling
+        # pass (IPOPT's default lets MUMPS choose, which picks 5, recomputed every factorisation) and
+        # with the METIS ordering: the same iterations, ~30 % less time per iteration (track_2d 50
+        # intervals 3.2 -> 2.1 s CPU; predict_2d 4.9 -> 2.8 s). SPRAL (also shipped) is 2-6x slower.
         opts = {"ipopt.tol": 1e-6, "ipopt.mu_strategy": "adaptive", "ipopt.linear_solver": "mumps",
-                "ipopt.mumps_pivtol": 1e-4, "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000,
+                "ipopt.mumps_pivtol": 1e-4, "ipopt.mumps_permuting_scaling": 0, "ipopt.mumps_pivot_order": 5,
+                "ipopt.print_level": 0, "print_time": False, "ipopt.max_iter": 3000,
                 "calc_lam_p": False}  # lam_p (parameter sensitivities) unused
         opts.update(dict(ipopt or {}))
         opts.pop("expand", None)
