@@ -45,7 +45,7 @@ ENGINE_VERSION = "1"
 #: than -O0 (0.57 / 0.86 ms against 1.15 / 1.69 ms), which is < 0.1 s over a solve's ~100
 #: iterations: -O0 wins until a problem is re-solved hundreds of times. ``$GAITFLOW_CFLAGS``
 #: overrides (e.g. "-O1" for long IOC runs); it is part of the key.
-CFLAGS: tuple[str, ...] = tuple(os.environ.get("GAITFLOW_CFLAGS", "-O0").split()) + ("-fPIC", "-shared")
+CFLAGS: tuple[str, ...] = tuple(os.environ.get("GAITFLOW_CFLAGS", "-O0").split())
 
 _SOURCES = ("compiled.py", "transcription.py")
 
@@ -86,14 +86,28 @@ def nlp_key(nlp_function: ca.Function, extra: Sequence[str] = ()) -> str:
     return h.hexdigest()
 
 
+#: The library's C files: IPOPT's functions in groups that share their dependencies (the values
+#: and first derivatives of the cost, the constraint Jacobian, the Lagrangian Hessian), compiled in
+#: parallel (the Hessian's file is the largest).
+GROUPS: tuple[tuple[str, ...], ...] = (("nlp", "nlp_f", "nlp_g", "nlp_grad_f", "nlp_grad"), ("nlp_jac_g",),
+                                       ("nlp_hess_l",))
+
+
+def _jobs() -> int:
+    env = os.environ.get("GAITFLOW_COMPILE_JOBS")
+    return max(1, int(env)) if env else max(1, min(len(GROUPS), len(os.sched_getaffinity(0))))
+
+
 def compiled_nlp_library(functions: Callable[[], Mapping[str, ca.Function]], key: str, *,
                          directory: Path | None = None, cc: str | None = None) -> tuple[Path, bool, dict]:
     """The shared library of the NLP's functions for IPOPT under ``key``: (path, cached, timings).
 
-    On a cache miss ``functions()`` gives the functions to compile (``nlp_f``, ``nlp_g``,
-    ``nlp_grad_f``, ``nlp_jac_g``, ``nlp_hess_l``: the names ``nlpsol`` looks for in a library),
-    generated as one C file and compiled by ``cc`` with :data:`CFLAGS`; timings then has
-    ``codegen_s`` and ``compile_s``."""
+    On a cache miss ``functions()`` gives the functions to compile (``nlp``, ``nlp_f``, ``nlp_g``,
+    ``nlp_grad_f``, ``nlp_grad``, ``nlp_jac_g``, ``nlp_hess_l``: the names ``nlpsol`` looks for in
+    a library), generated as one C file per group of :data:`GROUPS` (each with its own prefix for
+    internal symbols), compiled by ``cc`` with :data:`CFLAGS` in parallel (``$GAITFLOW_COMPILE_JOBS``,
+    default: one per available core) and linked; timings then has ``codegen_s``, ``compile_s``
+    (wall time of compiling and linking) and ``source_mb``."""
     directory = Path(directory) if directory is not None else cache_dir()
     library = directory / f"nlp_{key[:40]}.so"
     if library.exists():
@@ -101,27 +115,49 @@ def compiled_nlp_library(functions: Callable[[], Mapping[str, ca.Function]], key
     cc = cc or compiler()
     if cc is None:
         raise RuntimeError("no C compiler")
-    fns = functions()
+    fns = dict(functions())
     directory.mkdir(parents=True, exist_ok=True)
     timings: dict[str, float] = {}
     with tempfile.TemporaryDirectory(dir=directory, prefix=".build-") as tmp:
         start = time.perf_counter()
-        name = f"nlp_{key[:16]}"
-        gen = ca.CodeGenerator(f"{name}.c", {"with_header": False})
-        for fn in fns.values():
-            gen.add(fn)
-        source = Path(gen.generate(tmp + os.sep))
+        sources = []
+        for i, group in enumerate(GROUPS):
+            names = [n for n in group if n in fns]
+            if not names:
+                continue
+            gen = ca.CodeGenerator(f"nlp_{key[:16]}_{i}.c", {"with_header": False})
+            for n in names:
+                gen.add(fns.pop(n))
+            sources.append(Path(gen.generate(tmp + os.sep)))
+        if fns:
+            raise ValueError(f"functions outside the library's groups: {sorted(fns)}")
         timings["codegen_s"] = time.perf_counter() - start
-        start = time.perf_counter()
-        partial = Path(tmp) / f"{name}.so"
-        result = subprocess.run([cc, *CFLAGS, str(source), "-o", str(partial), "-lm"], capture_output=True, text=True,
-                                check=False)
-        if result.returncode != 0:
-            raise RuntimeError(f"compiling {source.name} failed:\n{result.stderr[-4000:]}")
-        timings["compile_s"] = time.perf_counter() - start
-        timings["source_mb"] = source.stat().st_size / 1e6
+        timings["source_mb"] = sum(src.stat().st_size for src in sources) / 1e6
         if os.environ.get("GAITFLOW_KEEP_SOURCE"):  # debugging: keep the generated C
-            shutil.copyfile(source, Path(os.environ["GAITFLOW_KEEP_SOURCE"]) / source.name)
+            for src in sources:
+                shutil.copyfile(src, Path(os.environ["GAITFLOW_KEEP_SOURCE"]) / src.name)
+        start = time.perf_counter()
+        objects = [src.with_suffix(".o") for src in sources]
+        pending = sorted(zip(sources, objects, strict=True), key=lambda so: -so[0].stat().st_size)
+        running: list[tuple[subprocess.Popen, Path]] = []
+        failures = []
+        while pending or running:
+            while pending and len(running) < _jobs():
+                src, obj = pending.pop(0)
+                running.append((subprocess.Popen([cc, *CFLAGS, "-fPIC", "-c", str(src), "-o", str(obj)],
+                                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True), src))
+            proc, src = running.pop(0)
+            _, err = proc.communicate()
+            if proc.returncode != 0:
+                failures.append(f"{src.name}: {err[-4000:]}")
+        if failures:
+            raise RuntimeError("compiling the NLP failed:\n" + "\n".join(failures))
+        partial = Path(tmp) / "nlp.so"
+        result = subprocess.run([cc, "-shared", *map(str, objects), "-o", str(partial), "-lm"],
+                                capture_output=True, text=True, check=False)
+        if result.returncode != 0:
+            raise RuntimeError(f"linking the NLP library failed:\n{result.stderr[-4000:]}")
+        timings["compile_s"] = time.perf_counter() - start
         fd, staged = tempfile.mkstemp(dir=directory, prefix=f".{library.stem}-", suffix=".so")
         os.close(fd)
         shutil.copyfile(partial, staged)

@@ -288,28 +288,29 @@ class OCP:
         main_outs = [ca.SX(self._cat(self._states, fdict)),
                      ca.SX(sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))), *path_exprs]
         path_sizes = [e.shape[0] for e in path_exprs]
-        groups = [("node", main_outs, list(range(n_pts)))]
+        # (name, outputs, points, the rows of the cost integrands)
+        groups = [("node", main_outs, list(range(n_pts)), [nx])]
         if self._mesh_integrals:
             groups.append(("node_mesh", [ca.SX(sum((l(xd, ud, t) for l in self._mesh_integrals), ca.SX(0)))],
-                           mesh_points))
+                           mesh_points, [0]))
         node_fns = []
-        for name, outs, points in groups:
+        for name, outs, points, cost_rows in groups:
             raw = ca.Function(f"{name}_raw", [xs, us, p, r, t], [ca.vertcat(*outs)])
             expr = raw(x_of_z, u_of_z, p, r, t_of_z)
             # one function per point: the dynamics residual and a GRF tracking term share their
             # contact forces; cse merges such repeated subexpressions
             if not expand:
                 expr = ca.cse(expr)
-            node_fns.append((ca.Function(name, [zs, p, r, tau_s], [expr]), points))
+            node_fns.append((ca.Function(name, [zs, p, r, tau_s], [expr]), points, cost_rows))
 
         # ---- the outer graph: decision variables and node outputs -> objective, constraints ------
         n_dec = (nx + nu) * n_pts + (1 if self.free_time else 0)
-        n_out = [int(fn.size1_out(0)) for fn, _ in node_fns]
-        w = ca.MX.sym("w", n_dec + sum(m * len(pts) for m, (_, pts) in zip(n_out, node_fns, strict=True)))
+        n_out = [int(fn.size1_out(0)) for fn, _, _ in node_fns]
+        w = ca.MX.sym("w", n_dec + sum(m * len(pts) for m, (_, pts, _) in zip(n_out, node_fns, strict=True)))
         decision = w[:n_dec]
         pm = ca.MX.sym("p", np_ + nr * n_pts)
         node_values, k = [], n_dec
-        for m, (_, pts) in zip(n_out, node_fns, strict=True):
+        for m, (_, pts, _) in zip(n_out, node_fns, strict=True):
             node_values.append(ca.reshape(w[k:k + m * len(pts)], m, len(pts)))
             k += m * len(pts)
         xt = ca.reshape(decision[:nx * n_pts], nx, n_pts)
@@ -386,11 +387,11 @@ class OCP:
         p_all = ca.repmat(p_mx[:np_], 1, n_pts)
         tau_all = ca.DM(np.linspace(0.0, 1.0, n_pts)).T
         args = []  # per group: the mapped function's inputs on its points
-        for fn, pts in node_fns:
+        for _, pts, _ in node_fns:
             idx = pts if len(pts) < n_pts else slice(None)
             args.append((z_all[:, idx], p_all[:, idx], r_all[:, idx], tau_all[:, idx]))
         outer = ca.Function("outer", [w, pm], [objective, g_outer])
-        w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a)) for (fn, pts), a in zip(node_fns, args, strict=True)])
+        w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a)) for (fn, pts, _), a in zip(node_fns, args, strict=True)])
         f_nlp, g_nlp = outer(w_actual, p_mx)
         nlp = {"x": x_mx, "p": p_mx, "f": f_nlp, "g": g_nlp}
         # mumps_pivtol 1e-4 (IPOPT's default 1e-6): the gait KKT systems are ill-conditioned (track_2d:
@@ -468,7 +469,7 @@ class OCP:
 
     @staticmethod
     def _block_derivatives(nlp: Mapping[str, Any], outer: ca.Function, w: ca.MX, pm: ca.MX,
-                           node_fns: list[tuple[ca.Function, list[int]]], args: list[tuple], n_dec: int
+                           node_fns: list[tuple[ca.Function, list[int], list[int]]], args: list[tuple], n_dec: int
                            ) -> dict[str, ca.Function]:
         """IPOPT's functions (objective, constraints, gradient, Jacobian, upper-triangular Lagrangian
         Hessian) from per-node derivative blocks and the outer graph's derivatives.
@@ -478,69 +479,146 @@ class OCP:
         dg/dx = G_x + G_N B S with B = blockdiag(dN_k/dz_k), and the Lagrangian Hessian is
         A' H_ww A + S' blockdiag(sum_j c_kj d2 N_kj/dz_k2) S with A = (I; B S) and c = dL/dN
         the outer graph's multipliers of the node outputs. S is a selection in the order of x
-        within each block, so the upper triangle of each node's Hessian lands in the upper triangle."""
+        within each block, so the upper triangle of each node's Hessian lands in the upper triangle.
+
+        Each node's outputs are split into its cost rows (the integrands, all the objective needs)
+        and its constraint rows (dynamics, path constraints), each a function of its own with its
+        own Jacobian, so that the objective and its gradient do not evaluate the constraints (an
+        inverse dynamics per point) nor the constraints the cost; the Hessian takes them together."""
         x, p = nlp["x"], nlp["p"]
         f_out, g_out = outer(w, pm)
         lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_out.shape[0])
         lag = lam_f * f_out + ca.dot(lam_g, g_out)
-        outer_grad_f = ca.Function("outer_grad_f", [w, pm], [ca.gradient(f_out, w)])
-        outer_jac_g = ca.Function("outer_jac_g", [w, pm], [ca.jacobian(g_out, w)])
-        outer_hess = ca.Function("outer_hess", [w, pm, lam_f, lam_g], [ca.gradient(lag, w), ca.triu(ca.hessian(lag, w)[0])])
-        # per node: values, Jacobian, Lagrangian Hessian (upper triangle) of one point
-        blocks_j, blocks_h, selections, values = [], [], [], []
-        for (fn, pts), a in zip(node_fns, args, strict=True):
+        grad_f_expr, jac_g_expr = ca.gradient(f_out, w), ca.jacobian(g_out, w)
+        grad_l_expr, hess_expr = ca.gradient(lag, w), ca.triu(ca.hessian(lag, w)[0])
+
+        def node_positions(expr: Any) -> set[int]:
+            """Positions in w of the node outputs that ``expr`` depends on."""
+            cols = ca.jacobian_sparsity(ca.vec(expr), w).get_col() if expr.nnz() else []
+            return {c for c in cols if c >= n_dec}
+
+        outer_grad_f = ca.Function("outer_grad_f", [w, pm], [grad_f_expr])
+        outer_jac_g = ca.Function("outer_jac_g", [w, pm], [jac_g_expr])
+        outer_hess = ca.Function("outer_hess", [w, pm, lam_f, lam_g], [grad_l_expr, hess_expr])
+        # per group: positions of its cost / constraint rows in w, the node functions and blocks
+        cost_pos, con_pos, k = [], [], n_dec
+        for fn, pts, cost_rows in node_fns:
+            m_out = int(fn.size1_out(0))
+            for j in range(len(pts)):
+                cost_pos += [k + j * m_out + i for i in cost_rows]
+                con_pos += [k + j * m_out + i for i in range(m_out) if i not in cost_rows]
+            k += m_out * len(pts)
+        split = node_positions(f_out) <= set(cost_pos) and node_positions(g_out) <= set(con_pos)
+        full_values, parts, sel_all = [], {"cost": [], "con": []}, []
+        blocks_h = []
+        for (fn, pts, cost_rows), a in zip(node_fns, args, strict=True):
             zs, ps, rs, ts = (ca.SX.sym(nm, *fn.sparsity_in(i).shape) for i, nm in enumerate(("z", "p", "r", "tau")))
             out = fn(zs, ps, rs, ts)
-            cs = ca.SX.sym("c", out.shape[0])
-            jac = ca.Function(f"{fn.name()}_jac", [zs, ps, rs, ts], [out, ca.jacobian(out, zs)])
+            m_out, m = out.shape[0], len(pts)
+            con_rows = [i for i in range(m_out) if i not in cost_rows]
+            cs = ca.SX.sym("c", m_out)
             hess = ca.Function(f"{fn.name()}_hess", [zs, ps, rs, ts, cs], [ca.triu(ca.hessian(ca.dot(cs, out), zs)[0])])
-            m = len(pts)
-            n_val, jac_all = jac.map(m)(*a)
-            blocks_j.append((jac_all, jac.sparsity_out(1), m))
-            blocks_h.append((hess, hess.sparsity_out(0), m))
-            values.append(ca.vec(n_val))
+            blocks_h.append((hess, m))
+            full_values.append(ca.vec(fn.map(m)(*a)))
             # S_k: the rows of x behind each point's z (a constant selection)
-            selections.append(ca.Function("S", [x], [ca.jacobian(ca.vec(a[0]), x)])(np.zeros(x.shape[0])))
+            sel = ca.Function("S", [x], [ca.jacobian(ca.vec(a[0]), x)])(np.zeros(x.shape[0]))
+            sel_all.append(sel)
+            for kind, rows in (("cost", cost_rows), ("con", con_rows)):
+                if not rows:
+                    parts[kind].append((None, None, None, rows, m_out, m))
+                    continue
+                sub = ca.cse(out[rows])
+                val = ca.Function(f"{fn.name()}_{kind}", [zs, ps, rs, ts], [sub])
+                jac = ca.Function(f"{fn.name()}_{kind}_jac", [zs, ps, rs, ts], [sub, ca.jacobian(sub, zs)])
+                values, jac_all = jac.map(m)(*a)
+                block = ca.mtimes(ca.sparsity_cast(jac_all, ca.diagcat(*[jac.sparsity_out(1)] * m)), sel)
+                # values alone for the objective/constraints; with the Jacobian for its evaluation
+                parts[kind].append((val.map(m)(*a), values, block, rows, m_out, m))
 
-        def diag(mapped: Any, one: ca.Sparsity, m: int) -> Any:
-            return ca.sparsity_cast(mapped, ca.diagcat(*[one] * m))
+        def node_values(kind: str, with_jacobian: bool = False) -> list[Any]:
+            """Per group: its output matrix with the rows of ``kind`` filled in (the others zero)."""
+            out = []
+            for alone, with_jac, _, rows, m_out, m in parts[kind]:
+                values = with_jac if with_jacobian else alone
+                filled = [ca.MX(1, m)] * m_out
+                for i, r in enumerate(rows):
+                    filled[r] = values[i, :]
+                out.append(ca.vec(ca.vertcat(*filled)))
+            return out
 
-        w_actual = ca.vertcat(x, *values)
+        def blocks(kind: str) -> Any:
+            """d(node outputs of ``kind``)/dx, rows in the order of their positions in w."""
+            return ca.vertcat(*[b for _, _, b, _, _, _ in parts[kind] if b is not None])
+
+        zeros = [ca.MX(v.shape[0], 1) for v in full_values]
+        w_full = ca.vertcat(x, *full_values)
+        w_cost, w_con = (ca.vertcat(x, *node_values("cost")), ca.vertcat(x, *node_values("con"))) if split else (w_full, w_full)
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_out.shape[0])
-        f_v, g_v = outer(w_actual, p)
-        grad_f_w, jac_g_w = outer_grad_f(w_actual, p), outer_jac_g(w_actual, p)
-        grad_l_w, hess_w = outer_hess(w_actual, p, lf, lg)
-        # B S: d(node outputs)/dx, stacked over groups
-        bs = ca.vertcat(*[ca.mtimes(diag(jall, one, m), sel) for (jall, one, m), sel in
-                          zip(blocks_j, selections, strict=True)])
-        a_mat = ca.vertcat(ca.MX(ca.DM.eye(n_dec)), bs)  # dw/dx
-        grad_f = grad_f_w[:n_dec] + ca.mtimes(bs.T, grad_f_w[n_dec:])
-        jac_g = jac_g_w[:, :n_dec] + ca.mtimes(jac_g_w[:, n_dec:], bs)
-        # Hessian: the outer graph's curvature through A, plus each node's curvature weighted by c
-        hess_full = hess_w + hess_w.T - ca.diag(ca.diag(hess_w))  # symmetric from its upper triangle
-        hess = ca.triu(ca.mtimes(a_mat.T, ca.mtimes(hess_full, a_mat))) if hess_full.nnz() else ca.MX(n_dec, n_dec)
+        f_v = outer(w_cost, p)[0]
+        g_v = outer(w_con, p)[1]
+        # the values that come with the Jacobians (nlp_grad_f, nlp_jac_g evaluate both at once)
+        f_vj = outer(ca.vertcat(x, *node_values("cost", True)), p)[0] if split else f_v
+        g_vj = outer(ca.vertcat(x, *node_values("con", True)), p)[1] if split else g_v
+        # the outer derivatives take the node outputs only where they depend on them
+        w_for = lambda expr: w_full if node_positions(expr) else ca.vertcat(x, *zeros)  # noqa: E731
+        grad_f_w = outer_grad_f(w_for(grad_f_expr), p)
+        jac_g_w = outer_jac_g(w_for(jac_g_expr), p)
+        grad_l_w, hess_w = outer_hess(w_for(ca.vertcat(grad_l_expr, ca.vec(hess_expr))), p, lf, lg)
+        if split:
+            b_cost, b_con = blocks("cost"), blocks("con")
+            grad_f = grad_f_w[:n_dec] + (ca.mtimes(b_cost.T, grad_f_w[cost_pos]) if cost_pos else 0)
+            jac_g = jac_g_w[:, :n_dec] + (ca.mtimes(jac_g_w[:, con_pos], b_con) if con_pos else 0)
+        b_full = None
+
+        def full_block() -> Any:
+            """d(all node outputs)/dx in the order of w."""
+            nonlocal b_full
+            if b_full is None:
+                rows = []
+                for (fn, pts, cost_rows), a, sel in zip(node_fns, args, sel_all, strict=True):
+                    zs, ps, rs, ts = (ca.SX.sym(nm, *fn.sparsity_in(i).shape)
+                                      for i, nm in enumerate(("z", "p", "r", "tau")))
+                    out = fn(zs, ps, rs, ts)
+                    jac = ca.Function(f"{fn.name()}_jac", [zs, ps, rs, ts], [ca.jacobian(out, zs)])
+                    jac_all = jac.map(len(pts))(*a)
+                    rows.append(ca.mtimes(ca.sparsity_cast(jac_all, ca.diagcat(*[jac.sparsity_out(0)] * len(pts))), sel))
+                b_full = ca.vertcat(*rows)
+            return b_full
+
+        if not split:
+            grad_f = grad_f_w[:n_dec] + ca.mtimes(full_block().T, grad_f_w[n_dec:])
+            jac_g = jac_g_w[:, :n_dec] + ca.mtimes(jac_g_w[:, n_dec:], full_block())
+        # Hessian: the outer graph's curvature through A = (I; B S), plus each node's curvature
+        # weighted by c; the blocks of H_ww that are structurally zero are left out
+        hess_sym = hess_w + hess_w.T - ca.diag(ca.diag(hess_w))  # symmetric from its upper triangle
+        h_xx, h_nx, h_nn = hess_sym[:n_dec, :n_dec], hess_sym[n_dec:, :n_dec], hess_sym[n_dec:, n_dec:]
+        hess = h_xx
+        if h_nx.nnz():
+            cross = ca.mtimes(full_block().T, h_nx)
+            hess = hess + cross + cross.T
+        if h_nn.nnz():
+            hess = hess + ca.mtimes(full_block().T, ca.mtimes(h_nn, full_block()))
         c_all, k = grad_l_w[n_dec:], 0
-        for ((hess_fn, one, m), sel), (fn, pts), a in zip(zip(blocks_h, selections, strict=True), node_fns, args,
-                                                          strict=True):
-            size = int(fn.size1_out(0)) * m
-            c = ca.reshape(c_all[k:k + size], int(fn.size1_out(0)), m)
-            k += size
-            blocks = diag(hess_fn.map(m)(*a, c), one, m)
-            hess = hess + ca.mtimes(sel.T, ca.mtimes(blocks, sel))
+        for (hess_fn, m), (fn, _, _), a, sel in zip(blocks_h, node_fns, args, sel_all, strict=True):
+            m_out = int(fn.size1_out(0))
+            c = ca.reshape(c_all[k:k + m_out * m], m_out, m)
+            k += m_out * m
+            block = ca.sparsity_cast(hess_fn.map(m)(*a, c), ca.diagcat(*[hess_fn.sparsity_out(0)] * m))
+            hess = hess + ca.mtimes(sel.T, ca.mtimes(block, sel))
         hess = ca.triu(hess)
-        # nlp_grad (IPOPT's interface wants it; used for lam_p): d(lam_f f + lam_g' g)/dp by
-        # reverse mode through the mapped nodes
+        # nlp_grad (IPOPT's interface wants it; used for lam_p, which is off): the gradient of
+        # lam_f f + lam_g' g by one reverse sweep through the mapped nodes (not from the Jacobians,
+        # whose code it would otherwise carry into its library file)
         gamma = lf * nlp["f"] + ca.dot(lg, nlp["g"])
-        grad_p = ca.gradient(gamma, p)
-        grad_x = lf * grad_f + ca.mtimes(jac_g.T, lg)
+        grad_x, grad_p = ca.gradient(gamma, x), ca.gradient(gamma, p)
         return {
             "nlp": ca.Function("nlp", [x, p], [f_v, g_v], ["x", "p"], ["f", "g"]),
             "nlp_grad": ca.Function("nlp_grad", [x, p, lf, lg], [f_v, g_v, grad_x, grad_p],
                                     ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
             "nlp_f": ca.Function("nlp_f", [x, p], [f_v], ["x", "p"], ["f"]),
             "nlp_g": ca.Function("nlp_g", [x, p], [g_v], ["x", "p"], ["g"]),
-            "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [f_v, grad_f], ["x", "p"], ["f", "grad_f_x"]),
-            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g_v, jac_g], ["x", "p"], ["g", "jac_g_x"]),
+            "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [f_vj, grad_f], ["x", "p"], ["f", "grad_f_x"]),
+            "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], [g_vj, jac_g], ["x", "p"], ["g", "jac_g_x"]),
             "nlp_hess_l": ca.Function("nlp_hess_l", [x, p, lf, lg], [hess], ["x", "p", "lam_f", "lam_g"],
                                       ["triu_hess_gamma_x_x"]),
         }
