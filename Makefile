@@ -51,8 +51,10 @@ test: setup-test lint
 pytest: setup-test
 	$(PYTEST)
 
+# Every engine benchmark in its own process -> results/benchmarks/engine.json + engine.md
+# (records carry the 1-minute load average: run it on an otherwise idle machine).
 bench: setup-test
-	$(BIN)/python -m pytest tests/benchmarks -q -s
+	$(BIN)/python -m tests.benchmarks.engine
 
 # OpenSim Moco's example2DWalking (track, then predict) beside gaitflow's equivalents, same mesh.
 # Long: Moco's prediction takes tens of minutes on 2 cores. N=25 mesh intervals by default.
