@@ -137,3 +137,20 @@ def test_trial_reference_moments_about_the_foot_point(model27) -> None:
         moment = ref.reactions[6 * k + 3: 6 * k + 6].T
         # the same wrench about the ground origin: p x F + M = cop x F + T
         np.testing.assert_allclose(np.cross(point, f) + moment, np.cross(cop, f) + tq, atol=1e-9)
+
+
+def test_pelvis_residuals_with_the_loads_carried_to_the_root(model27) -> None:
+    """The NLP's pelvis residuals (every load applied at the pelvis) equal the pelvis rows of the
+    inverse dynamics with each load at its own body, feet and a moving (crutch-like) tip alike."""
+    loads = [F.Load("grf_l", "calcn_l", "foot", (0.5, 0.0, -0.1)), F.Load("grf_r", "calcn_r", "foot", (0.9, 0.0, 0.1)),
+             F.Load("grf_crutch_r", "hand_r", "tip", (0.0, -0.8, 0.05))]
+    evaluate, pelvis, markers = F.dynamics_functions(model27, loads, ["R.ASIS"])
+    names = list(model27.independent)
+    rows = [names.index(c) for c in names if c.startswith("pelvis")]
+    rng = np.random.default_rng(2)
+    for _ in range(3):
+        q, qd, qdd = (rng.uniform(-0.5, 0.5, len(names)) for _ in range(3))
+        gr = rng.normal(0.0, 300.0, 15)
+        tau = np.array(evaluate(q, qd, qdd, gr)[0]).ravel()
+        np.testing.assert_allclose(np.array(pelvis(q, qd, qdd, gr)).ravel(), tau[rows], rtol=1e-10, atol=1e-9)
+        np.testing.assert_allclose(np.array(markers(q)).ravel(), np.array(evaluate(q, qd, qdd, gr)[1]).ravel())

@@ -46,8 +46,8 @@ from gaitflow.units import solution_units
 
 __all__ = [
     "FORMULATIONS", "GUESSES", "TOLERANCES", "Formulation", "FormulationProblem", "Load", "Scaling",
-    "TrialReference", "build_formulation", "evaluate", "initial_guesses", "solution_frame", "tolerances",
-    "trial_reference",
+    "TrialReference", "build_formulation", "build_from_settings", "dynamics_functions", "evaluate", "initial_guesses",
+    "solution_frame", "study_guesses", "study_tolerances", "tolerances", "trial_reference",
 ]
 
 #: Coordinates the study's 27-DoF model does not have (locked at their defaults).
@@ -183,7 +183,8 @@ def trial_reference(model: OsimModel, trial: pd.DataFrame, ik: pd.DataFrame, inv
     actuated = [c for c in coords if c not in pelvis]
     q = on_time(ik, coords, "ik.parquet")
     trial_markers = sorted({c[:-2] for c in trial.columns if c.endswith(".x") and not c.startswith("grf_")})
-    names = [m for m in (markers if markers is not None else trial_markers) if m in model.markers and m in trial_markers]
+    wanted = markers if markers is not None else trial_markers
+    names = [m for m in wanted if m in model.markers and m in trial_markers]
     if not names:
         raise DataError("no trial marker is a model marker", path=source)
     pos = frame[[f"{m}.{a}" for m in names for a in "xyz"]].to_numpy(dtype=float).T
@@ -228,7 +229,8 @@ def trial_reference(model: OsimModel, trial: pd.DataFrame, ik: pd.DataFrame, inv
     return TrialReference(time, coords, q, names, pos, loads, np.vstack(rows), torques, actuated, rms, pelvis)
 
 
-def tolerances(model: OsimModel, reference: TrialReference, force: float = 0.1, moment: float = 0.01) -> dict[str, np.ndarray]:
+def tolerances(model: OsimModel, reference: TrialReference, force: float = 0.1, moment: float = 0.01
+               ) -> dict[str, np.ndarray]:
     """Residual bounds eps per pelvis coordinate: ``half`` (half the initial ID residual RMS) and
     ``full`` (``force`` N for translations, ``moment`` N m for rotations)."""
     lin = np.array([model.coordinates[c].motion_type == "translational" for c in reference.pelvis])
@@ -270,19 +272,69 @@ def _quantity(model: OsimModel, c: str, derivative: int) -> str:
             {0: "angle", 1: "angular_velocity", 2: "angular_acceleration", 3: "angular_jerk"})[derivative]
 
 
+def dynamics_functions(model: OsimModel, loads: Sequence[Load], markers: Sequence[str]
+                       ) -> tuple[ca.Function, ca.Function, ca.Function]:
+    """SX functions of the model under ``loads`` (reactions ``gr`` in the order of their labels):
+    ``evaluate(q, qd, qdd, gr) -> (generalised forces, marker positions (3M))``, ``pelvis(q, qd, qdd,
+    gr)`` (the pelvis rows of the generalised forces) and ``markers(q)``.
+
+    The pelvis rows see the external wrenches only through their sum carried up to the root, so
+    ``pelvis`` applies them at the pelvis (the same residuals to round-off) and needs no forward
+    kinematics of the feet (crutch tips: of the forearms, for the tip positions): 6 % fewer
+    operations per collocation point and 11 % fewer in its Lagrangian Hessian for D1."""
+    sym = SymbolicModel(model)
+    names = list(model.independent)
+    nq, n_gr = len(names), sum(len(load.labels) for load in loads)
+    pelvis = [c for c in names if c.startswith("pelvis")]
+    joint_of = {load.name: model.body_placements[load.body][0] for load in loads}
+    tip_bodies = sorted({load.body for load in loads if load.kind == "tip"})
+
+    def wrenches(q: Any, gr: Any, at: int | None = None) -> dict[int, tuple[Any, Any]]:
+        """External wrenches per joint in its local frame: at each load's body, or all at joint ``at``."""
+        joints = sym.joints(q)
+        frames = sym.frames(q, tip_bodies) if tip_bodies else {}
+        fext: dict[int, tuple[Any, Any]] = {}
+        k = 0
+        for load in loads:
+            jid = joint_of[load.name] if at is None else at
+            force = gr[k:k + 3]
+            if load.kind == "foot":
+                local = world_force_to_local(joints[jid], force, ca.DM(load.point), gr[k + 3:k + 6])
+                k += 6
+            else:
+                tip = frames[load.body].act_point(ca.DM(load.point))
+                local = world_force_to_local(joints[jid], force, tip)
+                k += 3
+            fext[jid] = local if jid not in fext else (fext[jid][0] + local[0], fext[jid][1] + local[1])
+        return fext
+
+    qs, qds, qdds, grs = (ca.SX.sym(n, s) for n, s in (("q", nq), ("qd", nq), ("qdd", nq), ("gr", n_gr)))
+    tau = sym.inverse_dynamics(qs, qds, qdds, wrenches(qs, grs))
+    placements = sym.frames(qs, list(markers))
+    mk = ca.vertcat(*[placements[m].translation for m in markers])
+    evaluate_fn = ca.Function("evaluate", [qs, qds, qdds, grs], [tau, mk], ["q", "qd", "qdd", "gr"], ["tau", "markers"])
+    pelvis_body = next(j.child for j in model.joints if j.name == model.coordinates[pelvis[0]].joint)
+    root = model.body_placements[pelvis_body][0]
+    tau_root = sym.inverse_dynamics(qs, qds, qdds, wrenches(qs, grs, at=root))
+    pelvis_fn = ca.Function("pelvis", [qs, qds, qdds, grs], [tau_root[[names.index(c) for c in pelvis]]])
+    return evaluate_fn, pelvis_fn, ca.Function("markers", [qs], [mk])
+
+
 def build_formulation(model: OsimModel, formulation: str | Formulation, reference: TrialReference, *,
                       n_intervals: int = 20, scheme: str = "hermite-simpson", scaling: Scaling | None = None,
                       error_bounds: tuple[float, float] = (0.01, np.radians(5.0)),
-                      weights: Mapping[str, float] | None = None, reaction_bounds: tuple[float, float] = (3000.0, 1000.0),
+                      weights: Mapping[str, float] | None = None,
+                      reaction_bounds: tuple[float, float] = (3000.0, 1000.0),
                       measured: Sequence[str] = (), ipopt: Mapping[str, Any] | None = None,
-                      expand: bool = False) -> FormulationProblem:
+                      expand: bool = False, compiled: bool | None = None) -> FormulationProblem:
     """Build one formulation on the window of ``reference`` (its duration, markers and loads).
 
     ``error_bounds`` = (m, rad) around the IK coordinates; ``weights`` (defaults 1): ``tracking``
     (markers or coordinates), ``reactions`` (C, D) and ``smoothing`` (acceleration or jerk);
     ``reaction_bounds`` = |force| (N) and |moment| (N m) bounds of GR controls; ``measured``: loads
     applied as measured even in C and D (e.g. a prescribed crutch load). ``expand``: the engine's
-    former whole-NLP SX expansion (see :meth:`OCP.build`) instead of its compiled per-node derivatives."""
+    former whole-NLP SX expansion (see :meth:`OCP.build`) instead of its compiled per-node derivatives;
+    ``compiled``: :meth:`OCP.build`'s (default: compiled C when a compiler is found)."""
     import time as _time
 
     start = _time.perf_counter()
@@ -295,7 +347,6 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
     pelvis = [c for c in names if c.startswith("pelvis")]
     actuated = [c for c in names if c not in pelvis]
     nq = len(names)
-    sym = SymbolicModel(model)
     ocp = OCP(n_intervals, scheme, final_time=reference.duration)
     nom = {d: np.array([scaling.nominal(_quantity(model, c, d)) for c in names]) for d in range(4)}
     ocp.state("q", nq, nominal=nom[0], labels=names)
@@ -329,36 +380,8 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
     else:
         ocp.dynamics(lambda x, u, t: {"q": x["qd"], "qd": x["qdd"], "qdd": u["jerk"]})
 
-    joint_of = {load.name: model.body_placements[load.body] for load in loads}
-    tip_bodies = sorted({load.body for load in loads if load.kind == "tip"})
     markers = list(reference.markers)
-
-    def wrenches(q: Any, gr: Any) -> dict[int, tuple[Any, Any]]:
-        joints = sym.joints(q)
-        frames = sym.frames(q, tip_bodies) if tip_bodies else {}
-        fext: dict[int, tuple[Any, Any]] = {}
-        k = 0
-        for load in loads:
-            jid = joint_of[load.name][0]
-            force = gr[k:k + 3]
-            if load.kind == "foot":
-                local = world_force_to_local(joints[jid], force, ca.DM(load.point), gr[k + 3:k + 6])
-                k += 6
-            else:
-                tip = frames[load.body].act_point(ca.DM(load.point))
-                local = world_force_to_local(joints[jid], force, tip)
-                k += 3
-            fext[jid] = local if jid not in fext else (fext[jid][0] + local[0], fext[jid][1] + local[1])
-        return fext
-
-    qs, qds, qdds, grs = (ca.SX.sym(n, s) for n, s in (("q", nq), ("qd", nq), ("qdd", nq), ("gr", n_gr)))
-    tau = sym.inverse_dynamics(qs, qds, qdds, wrenches(qs, grs))
-    placements = sym.frames(qs, markers)
-    mk = ca.vertcat(*[placements[m].translation for m in markers])
-    evaluate_fn = ca.Function("evaluate", [qs, qds, qdds, grs], [tau, mk], ["q", "qd", "qdd", "gr"], ["tau", "markers"])
-    ipel = [names.index(c) for c in pelvis]
-    pelvis_fn = ca.Function("pelvis", [qs, qds, qdds, grs], [tau[ipel]])
-    marker_fn = ca.Function("markers", [qs], [mk])
+    evaluate_fn, pelvis_fn, marker_fn = dynamics_functions(model, loads, markers)
 
     def acc(x: dict, u: dict) -> Any:
         return u["qdd"] if form.order == 1 else x["qdd"]
@@ -393,12 +416,13 @@ def build_formulation(model: OsimModel, formulation: str | Formulation, referenc
         return scaling.time * total  # integral over scaled time
 
     ocp.integral(cost)
-    ocp.build(ipopt=ipopt, expand=expand)
+    ocp.build(ipopt=ipopt, expand=expand, compiled=compiled)
     problem = FormulationProblem(form, ocp, model, names, pelvis, actuated, markers, loads, evaluate_fn, scaling, w,
                                  bound, controlled, _time.perf_counter() - start)
     problem.meta = {"n_intervals": n_intervals, "scheme": scheme, "error_bounds": list(error_bounds),
-                    "weights": w, "measured_loads": list(measured), "scaling": {"mass": scaling.mass, "length": scaling.length, "angle": scaling.angle,
-                                              "time": scaling.time}}
+                    "weights": w, "measured_loads": list(measured),
+                    "scaling": {"mass": scaling.mass, "length": scaling.length, "angle": scaling.angle,
+                                "time": scaling.time}}
     return problem
 
 
@@ -409,7 +433,7 @@ def initial_guesses(problem: FormulationProblem, reference: TrialReference, *, s
                     amplitudes: Mapping[str, float] | None = None, random_nodes: Sequence[int] = (10, 100)
                     ) -> dict[str, dict[str, np.ndarray]]:
     """The study's five guesses on the problem's mesh (see :func:`guess_set`)."""
-    needed = [b.name for b in (*problem.ocp._states, *problem.ocp._controls)]  # noqa: SLF001
+    needed = [b.name for b in (*problem.ocp._states, *problem.ocp._controls)]
     out = guess_set(problem.model, reference, problem.ocp.n, needed, seed=seed, every=every, amplitudes=amplitudes,
                     random_nodes=random_nodes)
     if "gr" in needed:
@@ -561,28 +585,48 @@ def study_config(settings: Mapping[str, Any], solver: Mapping[str, Any]) -> dict
     return {"studies": {"tracking_formulations": dict(settings)}, "solver": dict(solver)}
 
 
-def run_formulation(model: OsimModel, reference: TrialReference, formulation: str, settings: Mapping[str, Any],
-                    solver: Mapping[str, Any], *, trial: str = "") -> dict[str, StageOutput]:
-    """Build one formulation once and solve it for both tolerances and the five guesses: run name
-    (``<formulation>_<tolerance>_<guess>``) -> its trajectories (with the experiment on the same
-    mesh as ``exp.*``), units and metadata (report, RMSEs; :func:`gaitflow.stages.stage_metadata`)."""
-    eb = settings["error_bounds"]
-    problem = build_formulation(
+def build_from_settings(model: OsimModel, reference: TrialReference, formulation: str, settings: Mapping[str, Any],
+                        solver: Mapping[str, Any], *, compiled: bool | None = None) -> FormulationProblem:
+    """:func:`build_formulation` with the study's settings (its config section) and the solver's
+    IPOPT options (``solver['ipopt']``, then the section's ``max_iter``)."""
+    eb, rb = settings["error_bounds"], settings["reaction_bounds"]
+    return build_formulation(
         model, formulation, reference, n_intervals=int(settings["n_intervals"]), scheme=settings["scheme"],
-        scaling=Scaling(**settings["scaling"]), error_bounds=(float(eb["length_m"]), np.radians(float(eb["angle_deg"]))),
-        weights=settings["weights"],
-        reaction_bounds=(float(settings["reaction_bounds"]["force_n"]), float(settings["reaction_bounds"]["moment_nm"])),
-        ipopt=ipopt_options(solver, settings.get("max_iter")))
-    full = settings["full_tolerance"]
-    tol = tolerances(model, reference, float(full["force_n"]), float(full["moment_nm"]))
+        scaling=Scaling(**settings["scaling"]),
+        error_bounds=(float(eb["length_m"]), np.radians(float(eb["angle_deg"]))), weights=settings["weights"],
+        reaction_bounds=(float(rb["force_n"]), float(rb["moment_nm"])),
+        ipopt=ipopt_options(solver, settings.get("max_iter")), compiled=compiled)
+
+
+def study_guesses(problem: FormulationProblem, reference: TrialReference, settings: Mapping[str, Any]
+                  ) -> dict[str, dict[str, np.ndarray]]:
+    """The five initial guesses of the study's settings (``guesses``: seed, every, amplitudes, random_nodes)."""
     gs = settings["guesses"]
     a = gs["amplitudes"]
     amplitudes = {"angle": np.radians(float(a["angle_deg"])), "length": float(a["length_m"]),
                   "angular_velocity": float(a["angular_velocity_rad_s"]), "velocity": float(a["velocity_m_s"]),
                   "normal_force": float(a["normal_force_n"]), "shear_force": float(a["shear_force_n"]),
                   "moment": float(a["moment_nm"])}
-    start_guesses = initial_guesses(problem, reference, seed=int(gs["seed"]), every=int(gs["every"]),
-                                    amplitudes=amplitudes, random_nodes=tuple(int(n) for n in gs["random_nodes"]))
+    return initial_guesses(problem, reference, seed=int(gs["seed"]), every=int(gs["every"]), amplitudes=amplitudes,
+                           random_nodes=tuple(int(n) for n in gs["random_nodes"]))
+
+
+def study_tolerances(model: OsimModel, reference: TrialReference, settings: Mapping[str, Any]
+                     ) -> dict[str, np.ndarray]:
+    """:func:`tolerances` with the study's ``full_tolerance``."""
+    full = settings["full_tolerance"]
+    return tolerances(model, reference, float(full["force_n"]), float(full["moment_nm"]))
+
+
+def run_formulation(model: OsimModel, reference: TrialReference, formulation: str, settings: Mapping[str, Any],
+                    solver: Mapping[str, Any], *, trial: str = "") -> dict[str, StageOutput]:
+    """Build one formulation once and solve it for both tolerances and the five guesses: run name
+    (``<formulation>_<tolerance>_<guess>``) -> its trajectories (with the experiment on the same
+    mesh as ``exp.*``), units and metadata (report, RMSEs; :func:`gaitflow.stages.stage_metadata`)."""
+    problem = build_from_settings(model, reference, formulation, settings, solver)
+    tol = study_tolerances(model, reference, settings)
+    start_guesses = study_guesses(problem, reference, settings)
+    gs = settings["guesses"]
     outputs: dict[str, StageOutput] = {}
     config = study_config(settings, solver)
     for tname in TOLERANCES:
@@ -603,7 +647,8 @@ def run_formulation(model: OsimModel, reference: TrialReference, formulation: st
                 guess=gname, solver=report, build_s=problem.build_s, rmse=evaluate(problem, frame, reference),
                 eps=dict(zip(problem.pelvis, map(float, tol[tname]), strict=True)),
                 pelvis_residual_ratio_max=pelvis_residual_ratio(model, frame, problem.pelvis, tol[tname]),
-                loads=[{"name": ld.name, "body": ld.body, "kind": ld.kind, "point": list(ld.point)} for ld in reference.loads],
+                loads=[{"name": ld.name, "body": ld.body, "kind": ld.kind, "point": list(ld.point)}
+                       for ld in reference.loads],
                 window_s=[float(reference.time[0]), float(reference.time[-1])], problem=problem.meta,
                 markers=problem.markers, coordinates=problem.coordinates, seed=int(gs["seed"]),
             )
