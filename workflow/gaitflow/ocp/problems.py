@@ -24,8 +24,8 @@ from gaitflow.ocp.gait import GaitModel, contact_forces, mirror_permutation
 from gaitflow.ocp.transcription import OCP, Solution
 
 __all__ = [
-    "BOUNDS_2D", "Chain2D", "CostTerm", "GaitProblem2D", "GaitTerms", "TrackingProblem", "build_gait_2d",
-    "build_track_2d", "build_track_3d",
+    "BOUNDS_2D", "Chain2D", "CostTerm", "GaitProblem2D", "GaitTerms", "TrackingProblem", "TrackingProblem3D",
+    "build_gait_2d", "build_track_2d", "build_track_3d", "track_3d_scales",
     "fit_muscle_surrogates", "predict_2d_chain", "reference_on_mesh",
 ]
 
@@ -380,13 +380,84 @@ def build_gait_2d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact],
     return GaitProblem2D(ocp, gait, names, list(muscles.names), torques, grf_fn, feet, mode)
 
 
-def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], *, n_intervals: int = 25,
+@dataclass
+class TrackingProblem3D(TrackingProblem):
+    """:func:`build_track_3d`'s problem: a :class:`TrackingProblem` with bounded pelvis residual
+    controls, and a first guess from the data the workflow has."""
+
+    pelvis: list[str]
+    residual_limits: np.ndarray  # |R| bounds of the pelvis coordinates (N, N m)
+    optimal_torque: float
+
+    def vertical_offset(self, reference: Mapping[str, np.ndarray], span: float = 0.03, step: float = 1e-3) -> float:
+        """The shift of pelvis_ty (m, within +-span on a ``step`` grid) at which the model's contact
+        spheres, on the reference kinematics, best give the measured vertical GRF (least squares
+        over the mesh points). IK places the feet a few mm into or above the floor; the smooth
+        contact's force changes by about a body weight per 5 mm of indentation (Rajagopal walk: 2x
+        the measured force at the IK pose, 0.24 BW RMS error after +1 cm)."""
+        q, qd = np.asarray(reference["q"], float), np.asarray(reference["qd"], float)
+        iy = self.coordinates.index("pelvis_ty")
+        side = {f: i for i, f in enumerate(self.feet)}
+        measured = np.asarray(reference["grf"], float)[[1, 4]]  # vertical: grf_l.fy, grf_r.fy
+        rows = [side["grf_l"], side["grf_r"]]
+        grf = self.grf.map(q.shape[1])
+        shifts = np.arange(-span, span + step / 2, step)
+        errors = []
+        for dy in shifts:
+            qq = q.copy()
+            qq[iy] += dy
+            fy = np.array(grf(qq, qd))[1].reshape(len(self.feet), -1, order="F")[rows]
+            errors.append(float(np.sum((fy - measured) ** 2)))
+        return float(shifts[int(np.argmin(errors))])
+
+    def guess(self, reference: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """q (pelvis_ty shifted by :meth:`vertical_offset`), qd and qdd of the reference; with
+        ``reference["tau"]`` (generalised forces on the mesh, rows in the order of the coordinates,
+        e.g. gaitflow's inverse dynamics of the measured GRF) the actuator controls tau / optimal
+        torque and the pelvis residuals clipped to their bounds."""
+        q = np.array(reference["q"], dtype=float)
+        q[self.coordinates.index("pelvis_ty")] += self.vertical_offset(reference)
+        out = {"q": q, "qd": reference["qd"], "qdd": reference["qdd"]}
+        if "tau" in reference:
+            tau = np.asarray(reference["tau"], dtype=float)
+            act = [self.coordinates.index(c) for c in self.actuated]
+            pel = [self.coordinates.index(c) for c in self.pelvis]
+            out["torque"] = np.clip(tau[act] / self.optimal_torque, -1.0, 1.0)
+            limits = self.residual_limits[:, None]
+            out["residual"] = np.clip(tau[pel], -limits, limits)
+        return out
+
+
+def _nominal(values: np.ndarray, floor: float) -> np.ndarray:
+    """max |value| per row, at least ``floor``, rounded to two significant digits (a stable cache key)."""
+    peak = np.maximum(np.max(np.abs(np.asarray(values, dtype=float)), axis=1), floor)
+    return np.array([float(f"{v:.2g}") for v in peak])
+
+
+def track_3d_scales(reference: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """:func:`build_track_3d`'s ``scales`` from a reference on the mesh (q, qd, qdd and the
+    inverse-dynamics generalised forces ``tau``): the largest magnitude of each, per coordinate,
+    with floors of 0.1 rad (m), 1 rad/s, 10 rad/s^2 and 10 N m (N)."""
+    out = {"q": _nominal(reference["q"], 0.1), "qd": _nominal(reference["qd"], 1.0),
+           "qdd": _nominal(reference["qdd"], 10.0)}
+    if "tau" in reference:
+        out["dynamics"] = _nominal(reference["tau"], 10.0)
+    return out
+
+
+def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact], *, n_intervals: int = 50,
                    scheme: str = "hermite-simpson", final_time: float = 1.0, optimal_torque: float = 300.0,
                    residual_force: float = 10.0, residual_moment: float = 5.0,
-                   ipopt: Mapping[str, Any] | None = None) -> TrackingProblem:
+                   scales: Mapping[str, Sequence[float]] | None = None,
+                   ipopt: Mapping[str, Any] | None = None, compiled: bool | None = None) -> TrackingProblem3D:
     """Torque-driven tracking of a full-body trial (no symmetry): ideal torques on every
     non-pelvis coordinate; pelvis residuals |R| <= residual_force (N) / residual_moment (N m) as
-    bounded controls; cost as :func:`build_track_2d` (coordinates, per-foot GRF, effort)."""
+    bounded controls; cost as :func:`build_track_2d` (coordinates, per-foot GRF, effort).
+
+    ``scales`` (per coordinate, e.g. :func:`track_3d_scales` of the reference): nominal values of
+    q, qd, qdd and of each coordinate's dynamics residual (N m, N); without them q is scaled by half
+    its range, qd by 5, qdd by 50 and the residuals by body weight, as in :func:`build_track_2d`.
+    ``compiled``: as :meth:`OCP.build` (None: compiled C when a compiler is found)."""
     names = list(model.independent)
     pelvis = [c for c in names if c.startswith("pelvis")]
     actuated = [c for c in names if c not in pelvis]
@@ -396,7 +467,16 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
     q_ref = ocp.node_parameter("q_ref", nq)
     grf_ref = ocp.node_parameter("grf_ref", 6)
     w_q, w_grf, w_e = ocp.parameter("w_q"), ocp.parameter("w_grf"), ocp.parameter("w_effort")
-    _declare_skeleton(ocp, model, names)
+    scales = dict(scales or {})
+    if not {"q", "qd", "qdd"} & set(scales):
+        _declare_skeleton(ocp, model, names)
+    else:  # as _declare_skeleton, with the nominals of the data
+        lo = np.array([model.coordinates[c].range[0] for c in names])
+        hi = np.array([model.coordinates[c].range[1] for c in names])
+        ocp.state("q", nq, lower=lo, upper=hi, nominal=scales.get("q", np.maximum((hi - lo) / 2, 0.1)), labels=names)
+        ocp.state("qd", nq, lower=-20, upper=20, nominal=scales.get("qd", 5.0), labels=[f"{c}.speed" for c in names])
+        ocp.control("qdd", nq, lower=-500, upper=500, nominal=scales.get("qdd", 50.0),
+                    labels=[f"{c}.acceleration" for c in names], interpolate_midpoint=False)
     ocp.control("torque", na, lower=-1, upper=1, labels=[f"{c}.actuator" for c in actuated])
     limits = np.array([residual_force if model.coordinates[c].motion_type == "translational" else residual_moment
                        for c in pelvis])
@@ -413,7 +493,8 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
             tau[index[c]] = u["residual"][k]
         return ca.vertcat(*tau)
 
-    ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(u))[0] / weight, 0.0, 0.0,
+    row_scale = ca.DM(scales["dynamics"]) if "dynamics" in scales else weight
+    ocp.path_constraint(lambda x, u, t: gait.residual(x["q"], x["qd"], u["qdd"], applied(u))[0] / row_scale, 0.0, 0.0,
                         name="dynamics")
 
     def tracking(x: dict, u: dict, t: Any) -> Any:
@@ -421,10 +502,9 @@ def build_track_3d(model: OsimModel, contacts: Mapping[str, SmoothSphereContact]
         return w_q * q_err + w_grf * grf_err + w_e * ca.sumsqr(u["torque"])
 
     ocp.integral(tracking)
-    ocp.build(ipopt=ipopt)
+    ocp.build(ipopt=ipopt, compiled=compiled)
     grf_fn, feet = contact_forces(gait)
-    return TrackingProblem(ocp, gait, names, actuated, grf_fn, feet)
-
+    return TrackingProblem3D(ocp, gait, names, actuated, grf_fn, feet, pelvis, limits, optimal_torque)
 
 #: Coordinate bounds of the 2D model for walking (rad; m): hip, knee, ankle and pelvis within a
 #: walking range (narrower than the model's ranges, and valid ranges for the length surrogates).
