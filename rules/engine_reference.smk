@@ -52,15 +52,17 @@ rule predict_2d:
 
 
 # Full-body torque-driven tracking of the Rajagopal walk (contact spheres from the model's separate
-# contact files, pelvis residuals bounded).
+# contact files, pelvis residuals bounded) over a gait cycle from the trial's GRF events: the
+# workflow's IK and GRF as the reference, its inverse dynamics in the first guess.
 rule track_3d:
     input:
         model="data/opensim_rajagopal_walk/subject_walk_scaled.osim",
         geometry="data/opensim_rajagopal_walk/subject_walk_scaled_ContactGeometrySet.xml",
         forces="data/opensim_rajagopal_walk/subject_walk_scaled_ContactForceSet.xml",
-        coordinates="data/opensim_rajagopal_walk/coordinates.sto",
-        grf="data/opensim_rajagopal_walk/grf_walk.mot",
-        loads="data/opensim_rajagopal_walk/grf_walk.xml",
+        ik="results/kinematics/tracking_formulations/rajagopal_walk/ik.parquet",
+        id="results/kinematics/tracking_formulations/rajagopal_walk/id.parquet",
+        trial="results/preprocess/tracking_formulations/rajagopal_walk/trial.parquet",
+        events="results/preprocess/tracking_formulations/rajagopal_walk/events.parquet",
     output:
         solution=f"{ER_RESULTS}/track_3d/solution.parquet",
     params:

@@ -58,7 +58,9 @@ def test_reference_problems_rerun_only_on_their_own_config(tracked: Workflow) ->
     config["engine_reference"]["track_3d"] = {"n_intervals": 12}
     path.write_text(yaml.safe_dump(config))
     assert tracked.scheduled(TRACK_2D) == []
-    assert sorted(rule for rule, _ in tracked.scheduled(PREDICT_2D, TRACK_3D)) == ["predict_2d", "track_3d"]
+    # track_3d's inputs are the Rajagopal walk's trial, IK and ID (their rules have not run in this copy)
+    assert sorted(rule for rule, _ in tracked.scheduled(PREDICT_2D, TRACK_3D)) == [
+        "inverse_dynamics", "inverse_kinematics", "predict_2d", "preprocess_trial", "scale_model", "track_3d"]
     config["engine_reference"]["track_2d"]["weights"] = {"w_q": 20.0}
     path.write_text(yaml.safe_dump(config))
     assert [rule for rule, _ in tracked.scheduled(TRACK_2D)] == ["track_2d"]

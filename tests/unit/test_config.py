@@ -60,7 +60,8 @@ def test_renamed_key_names_its_new_name() -> None:
     assert "renamed to 'engine_reference'" in message
     config = validate_config({"engine_reference": {"track_2d": {"n_intervals": 10}}}, CONFIG_SCHEMA)
     assert config["engine_reference"]["track_2d"]["n_intervals"] == 10
-    assert config["engine_reference"]["track_3d"]["n_intervals"] == 10  # the default
+    assert config["engine_reference"]["track_3d"]["n_intervals"] == 50  # the default (the full preset)
+    assert config["engine_reference"]["track_3d"]["window"] == "right_cycle"
 
 
 def test_shipped_sheet_validates() -> None:

@@ -169,9 +169,13 @@ properties:
         default: {}
         description: torque-driven full-body tracking of the Rajagopal walk (rule track_3d)
         properties:
-          n_intervals: {type: integer, minimum: 2, default: 10}
-          start_s: {type: number, minimum: 0, default: 0.5, description: "window start in the trial (s)"}
-          duration_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: "window length (s)"}
+          n_intervals: {type: integer, minimum: 2, default: 50, description: "Hermite-Simpson intervals"}
+          window:
+            enum: [right_cycle, left_cycle, time]
+            default: right_cycle
+            description: "the tracked window: right_cycle / left_cycle = the first complete gait cycle of that foot (heel strike to its next heel strike, from the trial's GRF events); time = [start_s, start_s + duration_s]"
+          start_s: {type: number, minimum: 0, default: 0.5, description: "window start in the trial (s), window: time only"}
+          duration_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: "window length (s), window: time only"}
           residual_force_n: {type: number, exclusiveMinimum: 0, default: 10.0, description: "|pelvis residual force| bound (N)"}
           residual_moment_nm: {type: number, exclusiveMinimum: 0, default: 5.0, description: "|pelvis residual moment| bound (N m)"}
           weights:

@@ -5,19 +5,22 @@ from __future__ import annotations
 
 import time
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pandas as pd
 
-from gaitflow.io import ground_reactions, read_external_loads, read_storage
+from gaitflow.errors import DataError
+from gaitflow.io import ground_reactions, read_external_loads, read_parquet, read_storage
 from gaitflow.model.osim import read_osim
 from gaitflow.ocp.contact import read_smooth_contacts
 from gaitflow.ocp.problems import build_track_2d, reference_on_mesh
 from gaitflow.stages import StageOutput, stage_metadata
 from gaitflow.units import solution_units
 
-__all__ = ["run_predict_2d", "run_track_2d", "run_track_3d"]
+__all__ = ["Track3DData", "run_predict_2d", "run_track_2d", "run_track_3d", "track_3d_data", "track_3d_window"]
 
 
 def _solve_tracking(problem, reference: Mapping[str, np.ndarray], settings: Mapping[str, Any],
@@ -77,36 +80,97 @@ def run_predict_2d(model_path: str | Path, coordinates_path: str | Path, grf_pat
     return StageOutput(table, solution_units(list(table.columns), chain.model), meta)
 
 
-def run_track_3d(model_path: str | Path, contact_files: list[str | Path], coordinates_path: str | Path,
-                 grf_path: str | Path, loads_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
-    """Torque-driven tracking of a full-body trial with bounded pelvis residuals over the window
-    [start_s, start_s + duration_s] of the coordinates; unlisted model coordinates (pins such as
-    the MTP joints) are tracked at zero."""
-    from gaitflow.ocp.problems import build_track_3d
+def track_3d_window(events: pd.DataFrame, settings: Mapping[str, Any]) -> tuple[float, float]:
+    """(start, duration) in s of the track_3d window. ``window`` "right_cycle" / "left_cycle": the
+    first complete gait cycle of that foot, heel strike to its next heel strike (the trial's events,
+    detected from the GRF); "time": [start_s, start_s + duration_s]."""
+    window = settings.get("window", "right_cycle")
+    if window == "time":
+        return float(settings["start_s"]), float(settings["duration_s"])
+    if window not in ("right_cycle", "left_cycle"):
+        raise DataError(f"engine_reference.track_3d.window must be right_cycle, left_cycle or time, got {window!r}",
+                        key="window")
+    side = window[0]
+    strikes = np.sort(events.loc[(events["side"] == side) & (events["event"] == "heel_strike"), "time"]
+                      .to_numpy(float))
+    if strikes.size < 2:
+        raise DataError(f"track_3d window {window!r}: the trial has {strikes.size} {side} heel strike(s) "
+                        f"({', '.join(f'{t:.3f} s' for t in strikes) or 'none'}), a complete cycle needs two; "
+                        "choose the other side or window: time with start_s/duration_s", key="window")
+    return float(strikes[0]), float(strikes[1] - strikes[0])
 
+
+@dataclass
+class Track3DData:
+    """The inputs of track_3d on its window (times shifted so that the window starts at 0)."""
+
+    model: Any
+    contacts: dict
+    coordinates: pd.DataFrame  # the whole IK table (rad, m), for splines across the window's ends
+    grf: pd.DataFrame  # the trial's ground reactions (N)
+    forces: pd.DataFrame  # gaitflow's inverse dynamics (N m, N)
+    start_s: float  # the window in the trial's time
+    final_time: float
+
+    def reference(self, coordinates: list[str], n_intervals: int) -> dict[str, np.ndarray]:
+        """:func:`reference_on_mesh` plus ``tau``: the inverse-dynamics generalised forces on the mesh."""
+        from gaitflow.kinematics.id import generalized_force_names
+
+        ref = reference_on_mesh(self.coordinates, self.grf, coordinates, n_intervals, self.final_time)
+        column = dict(zip(self.model.independent, generalized_force_names(self.model), strict=True))
+        ref["tau"] = np.vstack([np.interp(ref["time"], self.forces["time"], self.forces[column[c]])
+                                for c in coordinates])
+        return ref
+
+
+def track_3d_data(model_path: str | Path, contact_files: list[str | Path], ik_path: str | Path,
+                  id_path: str | Path, trial_path: str | Path, events_path: str | Path,
+                  settings: Mapping[str, Any]) -> Track3DData:
+    """Model and contact spheres, and the workflow's IK, ID, GRF and events of the trial, on the
+    window of :func:`track_3d_window` (an error when the window leaves the IK's time range)."""
     model = read_osim(model_path, extra_files=contact_files[:1])
     contacts = read_smooth_contacts(model_path, extra_files=contact_files)
-    coords = read_storage(coordinates_path).data
-    for c in model.independent:
-        if c not in coords.columns:
-            coords[c] = 0.0
-    start_s, duration = float(settings["start_s"]), float(settings["duration_s"])
-    coords = coords[(coords["time"] >= start_s - 1e-9) & (coords["time"] <= start_s + duration + 1e-9)]
-    coords = coords.reset_index(drop=True)
-    coords["time"] -= start_s
-    grf = ground_reactions(read_external_loads(loads_path), read_storage(grf_path))
-    grf["time"] -= start_s
-    final_time = float(coords["time"].iloc[-1])
+    coords, _ = read_parquet(ik_path)
+    forces, _ = read_parquet(id_path)
+    trial, _ = read_parquet(trial_path)
+    events, _ = read_parquet(events_path)
+    missing = [c for c in model.independent if c not in coords.columns]
+    if missing:
+        raise DataError(f"{ik_path}: no coordinates {missing} of the model", key=missing[0])
+    start, duration = track_3d_window(events, settings)
+    t = coords["time"].to_numpy(float)
+    if start < t[0] - 1e-9 or start + duration > t[-1] + 1e-9:
+        raise DataError(f"track_3d window [{start:.3f}, {start + duration:.3f}] s is outside the coordinates' "
+                        f"[{t[0]:.3f}, {t[-1]:.3f}] s", key="window")
+    shifted = []
+    for table in (coords, trial[["time", *[c for c in trial.columns if c.startswith("grf_")]]], forces):
+        table = table.copy()
+        table["time"] = table["time"] - start
+        shifted.append(table)
+    return Track3DData(model, contacts, *shifted, start, duration)
+
+
+def run_track_3d(model_path: str | Path, contact_files: list[str | Path], ik_path: str | Path, id_path: str | Path,
+                 trial_path: str | Path, events_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
+    """Torque-driven tracking of a full-body trial with bounded pelvis residuals over the window of
+    :func:`track_3d_window` (default: the first right gait cycle), tracking the workflow's IK and
+    the trial's GRF; first guess from them and from the inverse dynamics (torques, residuals)."""
+    from gaitflow.ocp.problems import build_track_3d
+
+    data = track_3d_data(model_path, contact_files, ik_path, id_path, trial_path, events_path, settings)
     n = int(settings["n_intervals"])
     clock = time.perf_counter()
-    problem = build_track_3d(model, contacts, n_intervals=n, final_time=final_time,
+    problem = build_track_3d(data.model, data.contacts, n_intervals=n, final_time=data.final_time,
                              residual_force=float(settings["residual_force_n"]),
                              residual_moment=float(settings["residual_moment_nm"]))
     build_s = time.perf_counter() - clock
-    reference = reference_on_mesh(coords, grf, problem.coordinates, n, final_time)
+    reference = data.reference(problem.coordinates, n)
     table, report = _solve_tracking(problem, reference, settings, build_s,
                                     pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
+    table["time"] = table["time"] + data.start_s  # the trial's time
     meta = stage_metadata("engine_reference", {"engine_reference": {"track_3d": dict(settings)}},
                           problem="track_3d", solver=report,
+                          window={"start_s": data.start_s, "duration_s": data.final_time, "kind": settings["window"]},
+                          build_timings_s=problem.ocp.build_timings,
                           note="pelvis residual forces/moments are bounded controls (N, N m)")
-    return StageOutput(table, solution_units(list(table.columns), model), meta)
+    return StageOutput(table, solution_units(list(table.columns), data.model), meta)
