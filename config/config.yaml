@@ -36,6 +36,11 @@ muscles:
   polynomial_order: 5
   samples: 150
 
+engine_reference:
+  track_3d:
+    window: right_cycle       # the first right gait cycle (heel strike to heel strike, GRF events)
+    n_intervals: 10           # quick preset; the full preset (config/full.yaml, the default) has 50
+
 studies:
   tracking_formulations:
     enabled: true

@@ -5,6 +5,10 @@ preprocess:
 muscles:
   frame_step: 1
   samples: 500
+engine_reference:
+  track_3d:
+    window: right_cycle       # the whole first right gait cycle
+    n_intervals: 50
 studies:
   tracking_formulations:
     enabled: true
