@@ -190,3 +190,35 @@ def test_iteration_message_of_a_log_row() -> None:
                                       "Solve_Succeeded/Solve_Succeeded, 8 solves, 2.5 s")
     del row["weight_error"]  # measured data: no true weights
     assert "error" not in iteration_message(row)
+
+
+def test_each_solve_starts_from_the_good_solution_at_the_nearest_weights() -> None:
+    """warm_starts=k: the start of iteration i's solves is the solution (of the same problem) of the
+    iteration among the last k good ones (and the given start, at w0) whose weights are nearest to
+    w_i; warm_starts=1 is the last good solution; the weights themselves do not depend on it (the
+    toy's solutions are exact)."""
+    runs = {}
+    for k in (1, 4):
+        toy = Toy()
+        runs[k] = (toy, run_adaptive_ioc(toy, np.full(4, 2.0), "start-pred", "start-ref", eta=20.0, momentum=0.9,
+                                         clip=1.0, max_iterations=12, tolerance=0.0, warm_starts=k))
+    np.testing.assert_array_equal(runs[1][1].log[["w1", "w2", "w3", "w4"]], runs[4][1].log[["w1", "w2", "w3", "w4"]])
+    assert list(runs[1][1].log["start_pred"]) == list(range(-1, 12))
+    toy, res = runs[4]
+    log = res.log
+    w = log[["w1", "w2", "w3", "w4"]].to_numpy(float)
+    preds = [c for c in toy.calls if c[0] == "prediction"]
+    refs = [c for c in toy.calls if c[0] == "adaptive_reference"]
+    solutions = {-1: "start-pred", **{i: 1 / (1 + w[i]) for i in range(len(w))}}
+    for i in range(len(w)):
+        window = [-1, *range(i)][-4:]
+        dist = [np.max(np.abs(w[i] - (w[j] if j >= 0 else w[0])) / np.maximum(np.abs(w[i]), np.abs(w[max(j, 0)])))
+                for j in window]
+        expected = window[len(window) - 1 - int(np.argmin(dist[::-1]))]  # nearest, ties to the latest
+        assert log.loc[i, "start_pred"] == expected == log.loc[i, "start_ref"]
+        start = preds[i][3]
+        if expected == -1:
+            assert start == "start-pred" and refs[i][3] == "start-ref"
+        else:
+            np.testing.assert_array_equal(start, solutions[expected])
+    assert (log["start_pred"] != log["iteration"] - 1).any()  # momentum 0.9 overshoots: an older start was nearer

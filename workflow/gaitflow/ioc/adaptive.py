@@ -14,7 +14,14 @@ or when |w_new - w| / max(|w|, 1e-12) < ``tolerance`` (infinity norm) with no we
 its lower bound (a held weight stands still until its bound is halved).
 
 The inner problems are any :class:`InnerProblem` (e.g. the adaptive_ioc study's
-``WalkingInner``, or a toy in the tests). A failed inner solve is recorded (status,
+``WalkingInner``, or a toy in the tests). Each inner solve starts warm from a good solution of the
+same problem: with ``warm_starts`` = 1 the last one; with ``warm_starts`` = k the one at the
+nearest weights (relative infinity norm, ties to the latest) among the last k good iterations and
+the given starting solutions (which count as solutions at the initial weights). When the weights
+oscillate (lower-bound halving, a large step), the solution two updates back is at almost the same
+weights as the next solve: the adaptive_ioc study measured 31 -> 3 IPOPT iterations per prediction
+over 100 updates. The log's ``start_pred`` / ``start_ref`` name the iteration whose solution
+started each solve (-1: the given start). A failed inner solve is recorded (status,
 iterations, time) and retried once cold from the last good solution's trajectories; if that fails
 too the update is skipped (the weights stay) rather than computed from a failed solution, and
 ``max_failures`` consecutive failed iterations stop the run with status ``inner_failed``.
@@ -114,10 +121,41 @@ class AdaptiveIOCResult:
     wall_time_s: float
 
 
-def _attempt(solve: Callable[[np.ndarray, Any, bool], InnerResult], weights: np.ndarray, last_good: Any,
-             records: list[dict[str, Any]], what: str) -> InnerResult:
-    """Warm from the last good solution; on failure, record it and retry cold from its trajectories."""
-    result = solve(weights, last_good, True)
+class _Starts:
+    """The last ``size`` good solutions of one inner problem with their weights and iterations."""
+
+    def __init__(self, size: int, weights: np.ndarray, solution: Any) -> None:
+        if size < 1:
+            raise ValueError(f"warm_starts must be at least 1, got {size}")
+        self.size = size
+        self.items: list[tuple[int, np.ndarray, Any]] = [(-1, np.array(weights, dtype=float), solution)]
+
+    @property
+    def last(self) -> Any:
+        return self.items[-1][2]
+
+    def add(self, iteration: int, weights: np.ndarray, solution: Any) -> None:
+        self.items = [*self.items, (iteration, np.array(weights, dtype=float), solution)][-self.size:]
+
+    def nearest(self, weights: np.ndarray) -> tuple[int, Any]:
+        """(iteration, solution) of the good solution at the nearest weights; ties to the latest."""
+        def distance(other: np.ndarray) -> float:
+            scale = np.maximum(np.maximum(np.abs(weights), np.abs(other)), 1e-12)
+            return float(np.max(np.abs(weights - other) / scale))
+
+        best = self.items[-1]
+        best_distance = distance(best[1])
+        for item in reversed(self.items[:-1]):
+            d = distance(item[1])
+            if d < best_distance:
+                best, best_distance = item, d
+        return best[0], best[2]
+
+
+def _attempt(solve: Callable[[np.ndarray, Any, bool], InnerResult], weights: np.ndarray, start: Any,
+             last_good: Any, records: list[dict[str, Any]], what: str) -> InnerResult:
+    """Warm from ``start``; on failure, record it and retry cold from the last good solution's trajectories."""
+    result = solve(weights, start, True)
     records.append({"problem": what, "attempt": 1, "status": result.status, "iterations": result.iterations,
                     "wall_time_s": result.wall_time_s})
     if result.success:
@@ -133,8 +171,11 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
                      start_reference: Any, *, eta: float = 20.0, momentum: float = 0.5, clip: float | None = 0.02,
                      lower_fraction: float = 0.1, patience: int = 5, max_iterations: int = 100,
                      tolerance: float = 1e-4, max_failures: int = 3, true_weights: Sequence[float] | None = None,
-                     progress: Callable[[dict[str, Any]], None] | None = None) -> AdaptiveIOCResult:
-    """Run the adaptive-reference IOC from ``initial_weights``, warm from the given solutions."""
+                     progress: Callable[[dict[str, Any]], None] | None = None,
+                     warm_starts: int = 1) -> AdaptiveIOCResult:
+    """Run the adaptive-reference IOC from ``initial_weights``, warm from the given solutions
+    (``warm_starts``: choose each solve's start among that many recent good solutions, see the
+    module docstring)."""
     clock = time.perf_counter
     begin = clock()
     w = np.asarray(initial_weights, dtype=float)
@@ -142,12 +183,14 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
     rule = WeightUpdate(w, eta=eta, momentum=momentum, clip=clip, lower_fraction=lower_fraction, patience=patience)
     truth = None if true_weights is None else np.asarray(true_weights, dtype=float)
     rows: list[dict[str, Any]] = []
-    good_pred, good_ref = start_prediction, start_reference
+    pred_starts, ref_starts = _Starts(warm_starts, w, start_prediction), _Starts(warm_starts, w, start_reference)
     solves, failures, status = 0, 0, "max_iterations"
     for iteration in range(max_iterations + 1):
         records: list[dict[str, Any]] = []
-        ref = _attempt(inner.adaptive_reference, w, good_ref, records, "adaptive_reference")
-        pred = _attempt(inner.predict, w, good_pred, records, "prediction")
+        ref_from, ref_start = ref_starts.nearest(w)
+        pred_from, pred_start = pred_starts.nearest(w)
+        ref = _attempt(inner.adaptive_reference, w, ref_start, ref_starts.last, records, "adaptive_reference")
+        pred = _attempt(inner.predict, w, pred_start, pred_starts.last, records, "prediction")
         solves += len(records)
         ok = ref.success and pred.success
         row: dict[str, Any] = {"iteration": iteration, **{f"w{i + 1}": float(w[i]) for i in range(k)}}
@@ -159,12 +202,14 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
                     "iterations_ref": sum(r["iterations"] for r in records if r["problem"] == "adaptive_reference"),
                     "time_pred_s": sum(r["wall_time_s"] for r in records if r["problem"] == "prediction"),
                     "time_ref_s": sum(r["wall_time_s"] for r in records if r["problem"] == "adaptive_reference"),
+                    "start_pred": pred_from, "start_ref": ref_from,
                     "retries": sum(r["attempt"] == 2 for r in records), "solves": solves,
                     "status": "ok" if ok else "inner_failed"})
         if truth is not None:
             row["weight_error"] = float(np.linalg.norm(w - truth) / np.linalg.norm(truth))
         if ok:
-            good_pred, good_ref = pred.solution, ref.solution
+            pred_starts.add(iteration, w, pred.solution)
+            ref_starts.add(iteration, w, ref.solution)
             failures = 0
         else:
             failures += 1
@@ -191,7 +236,7 @@ def run_adaptive_ioc(inner: InnerProblem, initial_weights: Sequence[float], star
                                 if truth is not None else {})})
                 break
     table = pd.DataFrame(rows)
-    return AdaptiveIOCResult(w, table, good_pred, good_ref, status, solves, clock() - begin)
+    return AdaptiveIOCResult(w, table, pred_starts.last, ref_starts.last, status, solves, clock() - begin)
 
 
 def iteration_message(row: dict[str, Any]) -> str:
