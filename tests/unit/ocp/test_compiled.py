@@ -234,3 +234,22 @@ def test_warm_resolve_uses_the_same_library(cache: Path) -> None:
     assert cold.report.success and warm.report.success
     assert warm.report.iterations < cold.report.iterations
     assert ocp.objective(params, cold) == pytest.approx(cold.report.objective, rel=1e-10)
+
+
+def test_a_damaged_cached_library_is_rebuilt(cache: Path, caplog: pytest.LogCaptureFixture) -> None:
+    """A cached file that does not load is rebuilt (the first build in another process: a process
+    that has loaded a library keeps its mapping, so the damage has to happen outside it)."""
+    code = (f"import sys; sys.path.insert(0, {str(Path(__file__).parent)!r}); from test_compiled import _nonlinear; "
+            "o = _nonlinear('trapezoidal', 5, free_time=False); o.build(); print(o.library)")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    library = Path(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env,
+                                  check=True).stdout.split()[-1])
+    damaged = library.with_suffix(".tmp")
+    damaged.write_bytes(b"not a shared library")
+    damaged.replace(library)  # a new file (never overwrite a loaded library in place)
+    again = _nonlinear("trapezoidal", 5, free_time=False)
+    with caplog.at_level(logging.WARNING, logger="gaitflow.ocp.transcription"):
+        again.build()
+    assert again.compiled and not again.cached_build and again.library == library
+    assert any("rebuilding" in r.getMessage() for r in caplog.records)
+    assert again.solve({"w": 1.0, "ref": np.zeros((2, 6))}).report.success

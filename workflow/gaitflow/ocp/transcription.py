@@ -438,16 +438,25 @@ class OCP:
                                extra=(derivatives,))
             self.build_timings["key_s"] = time.perf_counter() - start
             self.cache_key = key
-            try:
-                library, self.cached_build, timings = cmod.compiled_nlp_library(functions, key, cc=cc)
-            except (RuntimeError, OSError) as error:  # a broken compiler: run in the virtual machine
-                log.warning("compiling the NLP failed, running it in CasADi's virtual machine: %s", error)
-                cc = None
-            else:
-                self.build_timings.update(timings)
-                self.compiled, self.library = True, library
-                self._opts, self._source = opts, str(library)
-                self._g_fn = ca.external("nlp_g", str(library))
+            for attempt in range(2):
+                try:
+                    library, self.cached_build, timings = cmod.compiled_nlp_library(functions, key, cc=cc)
+                    g_fn = ca.external("nlp_g", str(library))
+                except (RuntimeError, OSError) as error:
+                    if attempt == 0 and "library" in locals() and library.exists() and self.cached_build:
+                        # a cached file that does not load (damaged): build it anew, once
+                        log.warning("cached NLP library %s does not load (%s): rebuilding it", library, error)
+                        library.unlink(missing_ok=True)
+                        continue
+                    # a broken compiler or cache directory: run in the virtual machine
+                    log.warning("compiling the NLP failed, running it in CasADi's virtual machine: %s", error)
+                    cc = None
+                else:
+                    self.build_timings.update(timings)
+                    self.compiled, self.library = True, library
+                    self._opts, self._source = opts, str(library)
+                    self._g_fn = g_fn
+                break
         if not expand and cc is None:
             fns = functions()
             custom = {"grad_f": fns["nlp_grad_f"], "jac_g": fns["nlp_jac_g"], "hess_lag": fns["nlp_hess_l"]}
