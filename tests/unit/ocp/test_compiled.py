@@ -20,6 +20,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
+
 from gaitflow.ocp import compiled as cmod
 from gaitflow.ocp.transcription import OCP
 
@@ -49,7 +50,8 @@ def _nonlinear(scheme: str, n: int, *, free_time: bool, stiffness: float = 3.0) 
                                                             u["u"][1] * ca.cos(x["q"][1] * x["q"][0]) + u["a"] * t)})
     ocp.path_constraint(lambda x, u, t: ca.vertcat(x["q"][0] ** 2 * x["v"][1] - u["a"], ca.exp(0.1 * x["q"][1]) * t),
                         [-5.0, 0.0], [5.0, 10.0], name="mixed")
-    ocp.integral(lambda x, u, t: w * ca.sumsqr(x["q"] - ref) + ca.sumsqr(u["u"]) * ca.cosh(0.1 * x["v"][0]) + t * u["a"] ** 2)
+    ocp.integral(lambda x, u, t: w * ca.sumsqr(x["q"] - ref) + ca.sumsqr(u["u"]) * ca.cosh(0.1 * x["v"][0])
+                 + t * u["a"] ** 2)
     ocp.integral(lambda x, u, t: ca.sin(x["q"][0] * x["v"][0]) ** 2 + (t * x["q"][1]) ** 2, mesh_only=True)
     ocp.endpoint_cost(lambda x0, x1, tf: tf ** 2 + ca.sumsqr(x1["v"]) * x0["q"][0] ** 2)
     ocp.endpoint_constraint(lambda x0, x1, tf: ca.vertcat(x0["q"], x1["q"][0] - 1.0, x1["v"][1] * tf), 0.0, 0.0)
@@ -57,7 +59,7 @@ def _nonlinear(scheme: str, n: int, *, free_time: bool, stiffness: float = 3.0) 
 
 
 def _functions(ocp: OCP) -> dict[str, ca.Function]:
-    return {name: ocp._solver.get_function(name) for name in FUNCTIONS}  # noqa: SLF001
+    return {name: ocp._solver.get_function(name) for name in FUNCTIONS}
 
 
 def _assert_same_functions(reference: OCP, others: dict[str, OCP], points: list[tuple], tol: float = 1e-12) -> None:
@@ -80,11 +82,11 @@ def _assert_same_functions(reference: OCP, others: dict[str, OCP], points: list[
 
 
 def _random_points(ocp: OCP, parameters: dict, rng: np.random.Generator, count: int = 3) -> list[tuple]:
-    pvec = ocp._pack_parameters(parameters)  # noqa: SLF001
-    n_g = ocp._lbg.size  # noqa: SLF001
+    pvec = ocp._pack_parameters(parameters)
+    n_g = ocp._lbg.size
     points = []
     for _ in range(count):
-        x = rng.uniform(-1.5, 1.5, ocp._lbx.size)  # noqa: SLF001 - scaled: values about their nominals
+        x = rng.uniform(-1.5, 1.5, ocp._lbx.size)
         if ocp.free_time:
             x[-1] = rng.uniform(0.6, 2.5)
         points.append((x, pvec, float(rng.uniform(0.1, 2.0)), rng.standard_normal(n_g)))
@@ -123,7 +125,7 @@ def test_compiled_solution_is_the_expanded_one(cache: Path) -> None:
     np.testing.assert_allclose(b.raw["x"], a.raw["x"], atol=1e-6)
 
 
-def _track_2d(n: int, **build):  # noqa: ANN003, ANN202
+def _track_2d(n: int, **build):
     from gaitflow.model.osim import read_osim
     from gaitflow.ocp.contact import read_smooth_contacts
     from gaitflow.ocp.problems import build_track_2d
@@ -146,11 +148,11 @@ def test_track_2d_compiled_matches_expanded_at_random_states(cache: Path) -> Non
     nq = len(problems["expanded"].coordinates)
     params = {"q_ref": rng.standard_normal((nq, n_pts)) * 0.3, "grf_ref": rng.standard_normal((6, n_pts)) * 300,
               "w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}
-    pvec = ocp._pack_parameters(params)  # noqa: SLF001
-    lo, hi = ocp._lbx.copy(), ocp._ubx.copy()  # noqa: SLF001
+    pvec = ocp._pack_parameters(params)
+    lo, hi = ocp._lbx.copy(), ocp._ubx.copy()
     lo, hi = np.where(np.isfinite(lo), lo, -2.0), np.where(np.isfinite(hi), hi, 2.0)
     points = [(rng.uniform(np.maximum(lo, -2.0), np.minimum(hi, 2.0)), pvec, float(rng.uniform(0.5, 2)),
-               rng.standard_normal(ocp._lbg.size)) for _ in range(3)]  # noqa: SLF001
+               rng.standard_normal(ocp._lbg.size)) for _ in range(3)]
     assert problems["compiled"].ocp.compiled
     _assert_same_functions(ocp, {k: v.ocp for k, v in problems.items() if k != "expanded"}, points)
 
@@ -173,7 +175,7 @@ def test_cache_is_reused_and_rebuilt_when_the_problem_changes(cache: Path) -> No
         "scheme": _nonlinear("trapezoidal", 6, free_time=False),
     }
     nominal = _nonlinear("hermite-simpson", 6, free_time=False)
-    nominal._states[0].nominal = np.array([1.0, 1.0])  # noqa: SLF001
+    nominal._states[0].nominal = np.array([1.0, 1.0])
     changed["nominal"] = nominal
     keys = {first.cache_key}
     for label, ocp in changed.items():

@@ -138,8 +138,8 @@ class OCP:
 
     # ---- declaration ----------------------------------------------------------------------
 
-    def _block(self, name: str, size: int, lower, upper, nominal, labels) -> _Block:  # noqa: ANN001
-        def full(v, default):  # noqa: ANN001, ANN202
+    def _block(self, name: str, size: int, lower, upper, nominal, labels) -> _Block:
+        def full(v, default):
             v = default if v is None else v
             return np.broadcast_to(np.asarray(v, dtype=float), (size,)).copy()
 
@@ -148,10 +148,10 @@ class OCP:
             raise ValueError(f"{name}: {len(labels)} labels for size {size}")
         return _Block(name, size, full(lower, -np.inf), full(upper, np.inf), full(nominal, 1.0), labels)
 
-    def state(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None) -> None:  # noqa: ANN001
+    def state(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None) -> None:
         self._states.append(self._block(name, size, lower, upper, nominal, labels))
 
-    def control(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None,  # noqa: ANN001
+    def control(self, name: str, size: int, *, lower=None, upper=None, nominal=None, labels=None,
                 interpolate_midpoint: bool = True) -> None:
         """A control. Hermite-Simpson ties its midpoint value to the mean of its neighbours unless
         ``interpolate_midpoint`` is False (accelerations of implicit dynamics, as in Moco)."""
@@ -179,7 +179,7 @@ class OCP:
         """x' = f(x, u, t): dicts of named state/control symbols -> dict state name -> derivative."""
         self._dynamics = f
 
-    def path_constraint(self, g: Callable[[dict, dict, float], Any], lower, upper, name: str = "path") -> None:  # noqa: ANN001
+    def path_constraint(self, g: Callable[[dict, dict, float], Any], lower, upper, name: str = "path") -> None:
         """lower <= g(x, u, t) <= upper at every mesh point (and midpoint, Hermite-Simpson)."""
         self._path.append((g, np.atleast_1d(np.asarray(lower, float)), np.atleast_1d(np.asarray(upper, float)), name))
 
@@ -194,7 +194,7 @@ class OCP:
         """Add m(x(0), x(T), T) to the objective."""
         self._endpoint_costs.append(m)
 
-    def endpoint_constraint(self, g: Callable[[dict, dict, Any], Any], lower, upper, name: str = "endpoint") -> None:  # noqa: ANN001
+    def endpoint_constraint(self, g: Callable[[dict, dict, Any], Any], lower, upper, name: str = "endpoint") -> None:
         """lower <= g(x(0), x(T), T) <= upper (periodicity, symmetry, average speed...)."""
         self._endpoint_constraints.append((g, np.atleast_1d(np.asarray(lower, float)),
                                            np.atleast_1d(np.asarray(upper, float)), name))
@@ -209,7 +209,7 @@ class OCP:
     def nu(self) -> int:
         return sum(b.size for b in self._controls)
 
-    def _split(self, blocks: Sequence[_Block], vec) -> dict[str, Any]:  # noqa: ANN001
+    def _split(self, blocks: Sequence[_Block], vec) -> dict[str, Any]:
         out, k = {}, 0
         for b in blocks:
             out[b.name] = vec[k:k + b.size]
@@ -286,12 +286,12 @@ class OCP:
         t_of_z = (zs[nz - 1] if self.free_time else float(self.final_time)) * tau_s
         path_exprs = [_column(g(xd, ud, t)) for g, _, _, _ in self._path]
         main_outs = [ca.SX(self._cat(self._states, fdict)),
-                     ca.SX(sum((l(xd, ud, t) for l in self._integrals), ca.SX(0))), *path_exprs]
+                     ca.SX(sum((term(xd, ud, t) for term in self._integrals), ca.SX(0))), *path_exprs]
         path_sizes = [e.shape[0] for e in path_exprs]
         # (name, outputs, points, the rows of the cost integrands)
         groups = [("node", main_outs, list(range(n_pts)), [nx])]
         if self._mesh_integrals:
-            groups.append(("node_mesh", [ca.SX(sum((l(xd, ud, t) for l in self._mesh_integrals), ca.SX(0)))],
+            groups.append(("node_mesh", [ca.SX(sum((term(xd, ud, t) for term in self._mesh_integrals), ca.SX(0)))],
                            mesh_points, [0]))
         node_fns = []
         for name, outs, points, cost_rows in groups:
@@ -317,10 +317,10 @@ class OCP:
         ut = ca.reshape(decision[nx * n_pts:(nx + nu) * n_pts], nu, n_pts)
         tf = decision[n_dec - 1] if self.free_time else ca.MX(float(self.final_time))
         p_global = pm[:np_]
-        X = ca.DM(x_nom) * xt if nx else xt  # noqa: N806
-        U = ca.DM(u_nom) * ut if nu else ut  # noqa: N806
+        X = ca.DM(x_nom) * xt if nx else xt
+        U = ca.DM(u_nom) * ut if nu else ut
         main = node_values[0]
-        F, L = main[:nx, :], main[nx, :]  # noqa: N806
+        F, L = main[:nx, :], main[nx, :]
         path_values, k = [], nx + 1
         for size in path_sizes:
             path_values.append(main[k:k + size, :])
@@ -391,7 +391,8 @@ class OCP:
             idx = pts if len(pts) < n_pts else slice(None)
             args.append((z_all[:, idx], p_all[:, idx], r_all[:, idx], tau_all[:, idx]))
         outer = ca.Function("outer", [w, pm], [objective, g_outer])
-        w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a)) for (fn, pts, _), a in zip(node_fns, args, strict=True)])
+        w_actual = ca.vertcat(x_mx, *[ca.vec(fn.map(len(pts))(*a))
+                                      for (fn, pts, _), a in zip(node_fns, args, strict=True)])
         f_nlp, g_nlp = outer(w_actual, p_mx)
         nlp = {"x": x_mx, "p": p_mx, "f": f_nlp, "g": g_nlp}
         # mumps_pivtol 1e-4 (IPOPT's default 1e-6): the gait KKT systems are ill-conditioned (track_2d:
@@ -561,7 +562,10 @@ class OCP:
 
         zeros = [ca.MX(v.shape[0], 1) for v in full_values]
         w_full = ca.vertcat(x, *full_values)
-        w_cost, w_con = (ca.vertcat(x, *node_values("cost")), ca.vertcat(x, *node_values("con"))) if split else (w_full, w_full)
+        if split:
+            w_cost, w_con = ca.vertcat(x, *node_values("cost")), ca.vertcat(x, *node_values("con"))
+        else:
+            w_cost, w_con = w_full, w_full
         lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", g_out.shape[0])
         f_v = outer(w_cost, p)[0]
         g_v = outer(w_con, p)[1]
@@ -584,13 +588,14 @@ class OCP:
             nonlocal b_full
             if b_full is None:
                 rows = []
-                for (fn, pts, cost_rows), a, sel in zip(node_fns, args, sel_all, strict=True):
+                for (fn, pts, _), a, sel in zip(node_fns, args, sel_all, strict=True):
                     zs, ps, rs, ts = (ca.SX.sym(nm, *fn.sparsity_in(i).shape)
                                       for i, nm in enumerate(("z", "p", "r", "tau")))
                     out = fn(zs, ps, rs, ts)
                     jac = ca.Function(f"{fn.name()}_jac", [zs, ps, rs, ts], [ca.jacobian(out, zs)])
                     jac_all = jac.map(len(pts))(*a)
-                    rows.append(ca.mtimes(ca.sparsity_cast(jac_all, ca.diagcat(*[jac.sparsity_out(0)] * len(pts))), sel))
+                    block = ca.diagcat(*[jac.sparsity_out(0)] * len(pts))
+                    rows.append(ca.mtimes(ca.sparsity_cast(jac_all, block), sel))
                 b_full = ca.vertcat(*rows)
             return b_full
 
@@ -644,7 +649,7 @@ class OCP:
             ubx.append([self.final_time[1]])
         self._lbx, self._ubx = np.concatenate(lbx), np.concatenate(ubx)
 
-    def set_bounds(self, name: str, lower=None, upper=None) -> None:  # noqa: ANN001
+    def set_bounds(self, name: str, lower=None, upper=None) -> None:
         """Change a state/control's bounds after :meth:`build` (no rebuild needed)."""
         for b in (*self._states, *self._controls):
             if b.name == name:
@@ -664,7 +669,8 @@ class OCP:
         n_pts = 2 * self.n + 1 if self.scheme == "hermite-simpson" else self.n + 1
         return np.linspace(0.0, tf, n_pts)
 
-    def initial_guess(self, guess: Mapping[str, np.ndarray] | None = None, final_time: float | None = None) -> np.ndarray:
+    def initial_guess(self, guess: Mapping[str, np.ndarray] | None = None,
+                      final_time: float | None = None) -> np.ndarray:
         """Decision vector from trajectories ``name -> (size, n_points)`` (or (size,) constants).
         Trajectories given on the N + 1 mesh points are interpolated to the midpoints."""
         guess = dict(guess or {})
@@ -740,7 +746,8 @@ class OCP:
         args = {"p": pvec, "lbx": self._lbx, "ubx": self._ubx, "lbg": self._lbg, "ubg": self._ubg}
         solver = self._solver
         if warm_start is not None and "x" in warm_start.raw:
-            args.update({"x0": warm_start.raw["x"], "lam_g0": warm_start.raw["lam_g"], "lam_x0": warm_start.raw["lam_x"]})
+            raw = warm_start.raw
+            args.update({"x0": raw["x"], "lam_g0": raw["lam_g"], "lam_x0": raw["lam_x"]})
             if self._warm_solver is None:
                 opts = dict(self._opts)
                 opts.update({"ipopt.warm_start_init_point": "yes", "ipopt.mu_init": 1e-4,
@@ -757,7 +764,8 @@ class OCP:
         x = np.array(out["x"]).ravel()
         gval = np.array(self._g_fn(x, pvec)).ravel()
         viol = float(np.max(np.concatenate([[0.0], self._lbg - gval, gval - self._ubg]))) if gval.size else 0.0
-        report = SolveReport(status=str(stats.get("return_status", "unknown")), success=bool(stats.get("success", False)),
+        report = SolveReport(status=str(stats.get("return_status", "unknown")),
+                             success=bool(stats.get("success", False)),
                              iterations=int(stats.get("iter_count", -1)), wall_time_s=wall,
                              objective=float(out["f"]), max_constraint_violation=viol)
         # where the time goes: CasADi's per-callback wall times (objective, constraints, their
