@@ -22,7 +22,7 @@ STAGE_VERSIONS: dict[str, int] = {
     "muscle_geometry": 1,
     "engine_reference": 1,
     "force_sharing": 1,
-    "adaptive_ioc": 2,  # 2: tracking in deg/cm, synthetic references used as they are, eta grid
+    "adaptive_ioc": 3,  # 2: tracking in deg/cm, synthetic references as they are, eta grid; 3: nearest warm starts
     "tracking_formulations": 2,
 }
 

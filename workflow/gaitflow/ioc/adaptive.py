@@ -19,7 +19,7 @@ same problem: with ``warm_starts`` = 1 the last one; with ``warm_starts`` = k th
 nearest weights (relative infinity norm, ties to the latest) among the last k good iterations and
 the given starting solutions (which count as solutions at the initial weights). When the weights
 oscillate (lower-bound halving, a large step), the solution two updates back is at almost the same
-weights as the next solve: the adaptive_ioc study measured 31 -> 3 IPOPT iterations per prediction
+weights as the next solve: the adaptive_ioc study measured 31 -> 6 IPOPT iterations per prediction
 over 100 updates. The log's ``start_pred`` / ``start_ref`` name the iteration whose solution
 started each solve (-1: the given start). A failed inner solve is recorded (status,
 iterations, time) and retried once cold from the last good solution's trajectories; if that fails

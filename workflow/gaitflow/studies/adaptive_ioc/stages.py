@@ -45,11 +45,17 @@ from gaitflow.studies.adaptive_ioc.walking import (
 )
 from gaitflow.units import gait_2d_units, iteration_units
 
-__all__ = ["STAGE", "LogAndSolution", "PreparedIOC", "prepare_ioc", "run_eta_grid", "run_ga", "run_ioc",
+__all__ = ["STAGE", "WARM_STARTS", "LogAndSolution", "PreparedIOC", "prepare_ioc", "run_eta_grid", "run_ga", "run_ioc",
            "run_reference", "stage_participant"]
 
 #: The stage (of :data:`gaitflow.stages.STAGE_VERSIONS`) of every output of this study.
 STAGE = "adaptive_ioc"
+#: Each IOC inner solve starts warm from the good solution at the nearest weights among the last
+#: this many (``run_adaptive_ioc(warm_starts=...)``). p04, 100 updates from w = 1, eta 100: the
+#: weights settle into a two-cycle (w1 at its halving lower bound), where the last solution is one
+#: step away and the one before is at the same weights: 3601 -> 847 IPOPT iterations, 85.7 -> 22.3 s
+#: CPU, weight error 0.189 -> 0.191 (docs/adaptive_ioc; tests/benchmarks/test_adaptive_ioc.py).
+WARM_STARTS = 10
 
 
 class LogAndSolution(NamedTuple):
@@ -219,10 +225,11 @@ def _log_and_solution(log: pd.DataFrame, ioc: WalkingIOC, sol: Solution, meta: d
 
 
 def _ioc_options(cfg: Mapping[str, Any]) -> dict[str, Any]:
-    """The update-rule options of the config's ``ioc`` section (the step size ``eta`` apart)."""
+    """The update-rule options of the config's ``ioc`` section (the step size ``eta`` apart) and
+    the study's :data:`WARM_STARTS`."""
     return {"momentum": float(cfg["momentum"]), "clip": cfg["clip"],
             "lower_fraction": float(cfg["lower_fraction"]), "patience": int(cfg["patience"]),
-            "max_failures": int(cfg["max_failures"])}
+            "max_failures": int(cfg["max_failures"]), "warm_starts": WARM_STARTS}
 
 
 def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
@@ -245,7 +252,7 @@ def run_ioc(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], se
     before = prep.prediction
     meta = stage_metadata(
         STAGE, settings, step="ioc", kind=kind, synthetic=prep.synthetic, initial_weights=[float(v) for v in w0],
-        ioc_status=result.status, eta=eta,
+        ioc_status=result.status, eta=eta, warm_starts=WARM_STARTS,
         true_weights=None if true_weights is None else [float(v) for v in true_weights],
         preprocessing=prep.preprocessing, dc_solves=result.solves + prep.solves, ioc_wall_s=result.wall_time_s,
         setup_s=prep.setup_s,
