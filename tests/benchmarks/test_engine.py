@@ -1,10 +1,15 @@
-"""Benchmark: the engine's reference problems -> results/benchmarks/engine.json (+ .md).
+"""Benchmark: the engine's torque-driven 2D tracking (track_2d) -> results/benchmarks/track_2d.json.
 
-Records {problem, n_nodes, n_intervals, transcription, repetitions, median_s, solve_s, cpu_s,
-iterations, status, build_s, compiled, cached_build, load_average} per case: cold solves from the
-reference guess and warm re-solves from the previous solution (the IOC pattern: build once,
-re-solve). ``build_s`` is the whole problem build (symbolic model, derivatives, compile or cached
-library); ``load_average`` the 1-minute load when the case started (the machine is shared).
+Records {problem ("track_2d" cold from the reference guess, "track_2d_warm" re-solved from the
+previous solution: the IOC pattern, build once, re-solve), n_intervals, scheme, repetitions,
+build_s, solve_s (median wall), cpu_s (median CPU), wall_s (build + every solve), iterations,
+status, compiled, cached_build, load_average, target_s, target_build_s} per mesh and scheme.
+``build_s`` is the whole problem build (symbolic model, derivatives, compile or cached library);
+``load_average`` the 1-minute load when the case started. The issue's targets apply to the cold
+Hermite-Simpson solve at 50 intervals (< 3 s solve, < 5 s build).
+
+``GAITFLOW_BENCH_SMOKE=1``: 4 intervals, one repetition, CasADi's virtual machine (no compile);
+``GAITFLOW_BENCH_OUT``: output directory.
 """
 
 from __future__ import annotations
@@ -22,7 +27,12 @@ from gaitflow.ocp.problems import build_track_2d, reference_on_mesh
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "data/opensim_moco_2d_walking"
-REPETITIONS = 3
+SMOKE = os.environ.get("GAITFLOW_BENCH_SMOKE") == "1"
+REPETITIONS = 1 if SMOKE else 3
+MESHES = (4,) if SMOKE else (15, 25, 50)
+SCHEMES = ("hermite-simpson",) if SMOKE else ("hermite-simpson", "trapezoidal")
+if SMOKE:  # the virtual machine: no compile in the smoke run
+    os.environ.setdefault("GAITFLOW_COMPILE", "0")
 
 
 def test_engine_benchmark() -> None:
@@ -33,8 +43,8 @@ def test_engine_benchmark() -> None:
     final_time = float(coords["time"].iloc[-1])
     weights = {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}
     records = []
-    for scheme in ("hermite-simpson", "trapezoidal"):
-        for n in (15, 25, 50):
+    for scheme in SCHEMES:
+        for n in MESHES:
             load = os.getloadavg()[0]
             start = time.perf_counter()
             problem = build_track_2d(model, contacts, n_intervals=n, scheme=scheme, final_time=final_time)
@@ -47,26 +57,21 @@ def test_engine_benchmark() -> None:
                 w = problem.ocp.solve(params, warm_start=c)
                 cold.append(c)
                 warm.append(w)
-            for kind, sols in (("cold", cold), ("warm", warm)):
+            wall = time.perf_counter() - start
+            target = scheme == "hermite-simpson" and n == 50
+            for kind, sols in (("track_2d", cold), ("track_2d_warm", warm)):
                 records.append({
-                    "problem": f"track_2d torque-driven ({kind})", "n_nodes": n + 1, "n_intervals": n,
-                    "transcription": scheme, "repetitions": REPETITIONS,
-                    "median_s": statistics.median(s.report.wall_time_s for s in sols),
-                    "solve_s": statistics.median(s.report.wall_time_s for s in sols),
-                    "cpu_s": statistics.median(s.report.extra["cpu_time_s"] for s in sols),
+                    "problem": kind, "n_intervals": n, "scheme": scheme, "repetitions": REPETITIONS,
+                    "build_s": build_s, "solve_s": statistics.median(s.report.wall_time_s for s in sols),
+                    "cpu_s": statistics.median(s.report.extra["cpu_time_s"] for s in sols), "wall_s": wall,
                     "iterations": sols[0].report.iterations, "status": sols[0].report.status,
-                    "build_s": build_s, "compiled": problem.ocp.compiled, "cached_build": problem.ocp.cached_build,
+                    "compiled": problem.ocp.compiled, "cached_build": problem.ocp.cached_build,
                     "load_average": load,
+                    "target_s": 3.0 if target and kind == "track_2d" else None,
+                    "target_build_s": 5.0 if target and kind == "track_2d" else None,
                 })
-    out = ROOT / "results/benchmarks"
+    out = Path(os.environ.get("GAITFLOW_BENCH_OUT", ROOT / "results/benchmarks"))
     out.mkdir(parents=True, exist_ok=True)
-    (out / "engine.json").write_text(json.dumps(records, indent=1))
-    lines = ["| problem | nodes | transcription | median s | cpu s | iterations | status | build s | compiled | cached "
-             "| load |",
-             "|---|---|---|---|---|---|---|---|---|---|---|"]
-    lines += [f"| {r['problem']} | {r['n_nodes']} | {r['transcription']} | {r['median_s']:.3f} | {r['cpu_s']:.3f} | "
-              f"{r['iterations']} | {r['status']} | {r['build_s']:.1f} | {r['compiled']} | {r['cached_build']} | "
-              f"{r['load_average']:.2f} |" for r in records]
-    (out / "engine.md").write_text("\n".join(lines) + "\n")
-    print("\n".join(lines))
+    (out / "track_2d.json").write_text(json.dumps(records, indent=1))
+    print(json.dumps(records, indent=1))
     assert all(r["status"] == "Solve_Succeeded" for r in records)
