@@ -46,3 +46,21 @@ def test_previous_solution_on_a_new_mesh() -> None:
     np.testing.assert_allclose(fine["u"][0], 6 - 12 * np.linspace(0, 1, 41), atol=1e-5)  # u* is linear
     warm = _minimum_effort_transfer(40).solve(guess=fine)
     assert warm.report.success and warm.report.iterations <= 3
+
+
+def test_previous_solution_from_its_collocation_points() -> None:
+    """collocation_values unscales the decision vector (midpoints included); from_solution with the
+    solution's OCP interpolates them onto the 2 N + 1 points of the new mesh."""
+    from gaitflow.ocp.guess import collocation_values
+
+    coarse = _minimum_effort_transfer(10)
+    sol = coarse.solve()
+    time, values = collocation_values(coarse, sol)
+    assert time.size == 21 and values["x"].shape == (1, 21) and values["u"].shape == (1, 21)
+    np.testing.assert_allclose(values["x"][:, ::2], sol.states["x"], atol=1e-12)
+    np.testing.assert_allclose(values["u"][:, ::2], sol.controls["u"], atol=1e-12)
+    fine = from_solution(sol, 40, ocp=coarse)
+    assert fine["x"].shape == (1, 81)
+    np.testing.assert_allclose(fine["u"][0], 6 - 12 * np.linspace(0, 1, 81), atol=1e-5)
+    warm = _minimum_effort_transfer(40).solve(guess=fine)
+    assert warm.report.success and warm.report.iterations <= 3

@@ -7,7 +7,9 @@ Every function returns ``name -> (rows, N + 1)`` arrays for :meth:`OCP.solve`'s 
 - :func:`mean_values`: the data mean of each row, constant over the mesh;
 - :func:`random_sinusoids`: seeded sinusoids of random amplitude (bounded per row) and phase about
   a centre value;
-- :func:`from_solution`: a previous solution interpolated onto a new mesh.
+- :func:`from_solution`: a previous solution interpolated onto a new mesh (mesh continuation);
+- :func:`collocation_values`: a solution's trajectories on all its collocation points (Hermite-
+  Simpson midpoints included), from its decision vector.
 """
 
 from __future__ import annotations
@@ -16,9 +18,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 
-from gaitflow.ocp.transcription import Solution
+from gaitflow.ocp.transcription import OCP, Solution
 
-__all__ = ["decimated", "from_data", "from_solution", "mean_values", "random_sinusoids"]
+__all__ = ["collocation_values", "decimated", "from_data", "from_solution", "mean_values", "random_sinusoids"]
 
 
 def _mesh(n_intervals: int) -> np.ndarray:
@@ -64,7 +66,32 @@ def random_sinusoids(centre: Mapping[str, np.ndarray], amplitude: Mapping[str, S
     return out
 
 
-def from_solution(solution: Solution, n_intervals: int) -> dict[str, np.ndarray]:
-    """A previous solution's states and controls interpolated onto a mesh of ``n_intervals``."""
+def collocation_values(ocp: OCP, solution: Solution) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """(times, name -> (rows, n_points)): the states and controls of a solution of ``ocp`` on all
+    its collocation points (Hermite-Simpson: mesh points and midpoints), unscaled from the decision
+    vector ``solution.raw["x"]``."""
+    x = np.asarray(solution.raw["x"], dtype=float)
+    n_pts = ocp.mesh_times().size
+    out, start = {}, 0
+    for blocks in (ocp._states, ocp._controls):  # the declared blocks (same package)
+        size = sum(b.size for b in blocks)
+        values = x[start:start + size * n_pts].reshape((size, n_pts), order="F")
+        start += size * n_pts
+        k = 0
+        for b in blocks:
+            out[b.name] = values[k:k + b.size] * b.nominal[:, None]
+            k += b.size
+    return ocp.mesh_times(solution.final_time), out
+
+
+def from_solution(solution: Solution, n_intervals: int, *, ocp: OCP | None = None) -> dict[str, np.ndarray]:
+    """A previous solution's states and controls interpolated onto a mesh of ``n_intervals``
+    (mesh continuation). With the solution's ``ocp``, from all its collocation points (midpoints
+    included, twice the resolution of Hermite-Simpson's mesh) onto the 2 n_intervals + 1 points of
+    a Hermite-Simpson mesh of ``n_intervals`` (a uniform grid that :meth:`OCP.initial_guess` takes
+    as it is, or interpolates); otherwise from its mesh points onto the N + 1 mesh points."""
+    if ocp is not None and "x" in solution.raw:
+        time, values = collocation_values(ocp, solution)
+        return from_data(time, values, 2 * n_intervals)
     values = {**solution.states, **solution.controls}
     return from_data(solution.time, values, n_intervals)
