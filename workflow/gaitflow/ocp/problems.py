@@ -11,7 +11,7 @@ NLP parameters, then solved (and re-solved warm) with :meth:`gaitflow.ocp.transc
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -518,7 +518,9 @@ BOUNDS_2D = {
 
 @dataclass
 class Chain2D:
-    """The 2D chain's problems, solutions and timings (s)."""
+    """The 2D chain's problems, solutions and timings (s); ``steps``: one record per solve (problem,
+    n_intervals, build_s, solve_s, cpu_s, iterations, status, objective, load_average: the 1-minute
+    load when the step started), the prediction's coarse continuation meshes included."""
 
     model: OsimModel
     reference: dict[str, np.ndarray]
@@ -529,12 +531,37 @@ class Chain2D:
     predict_solution: Solution
     speed: float
     timings: dict[str, float]
+    torque_solution: Solution | None = None
+    steps: list[dict[str, Any]] = field(default_factory=list)
 
 
 def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_intervals: int = 14,
-                     bounds: Mapping[str, tuple[float, float]] = BOUNDS_2D) -> Chain2D:
+                     bounds: Mapping[str, tuple[float, float]] = BOUNDS_2D,
+                     continuation: Sequence[int] = (), collocation_guess: bool | None = None,
+                     ipopt: Mapping[str, Any] | None = None) -> Chain2D:
     """Torque-driven tracking -> muscle-driven tracking (warm from it) -> predictive half cycle at
-    the reference's average speed and duration (warm from the muscle tracking)."""
+    the reference's average speed and duration, from the muscle tracking.
+
+    Mesh continuation (``continuation``: coarser interval counts, none by default): the
+    muscle-tracking solution interpolated onto the first coarse mesh starts the prediction there,
+    each coarse prediction (all its collocation points) starts the next finer one, the last starts
+    the prediction on ``n_intervals``. The problem on the final mesh is the same (cost,
+    constraints); the guess changes, and with it the local optimum the solve ends in (``steps``
+    records each objective). Measured (CPU s of the prediction's solves, iterations, objective):
+    50 intervals from the tracking 25.0 s, 221, 0.002372; via 14 intervals 3.9 + 21.8 s, 141 + 188,
+    0.002475. 100 intervals from the tracking 53.2 s, 204, 0.002560; via 49 intervals
+    24.5 + 62.5 s, 215 + 271, 0.002327: a coarse solution is no closer, in IPOPT's iterations, to
+    the fine optimum than the tracking is. ``ipopt``: options for every solve of the chain (the
+    engine's defaults otherwise).
+
+    ``collocation_guess``: the previous solution enters the next solve on all its collocation points
+    (Hermite-Simpson midpoints included) rather than on its mesh points with linearly interpolated
+    midpoints. Default: from 25 intervals up, or after a continuation mesh (50 intervals from the
+    tracking: 221 instead of 293 iterations, objectives 0.002372 and 0.002375). At 15 nodes the
+    mesh points (the solution the tests and the adaptive-IOC study were made with): from the
+    collocation points the solve ends in another local optimum (objective 0.002396 instead of
+    0.002566) whose right heel slides at 0.12 m/s under load."""
+    import os
     import time
 
     from gaitflow.io import ground_reactions, read_external_loads, read_storage
@@ -542,9 +569,27 @@ def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_in
     from gaitflow.muscles.paths import read_muscle_paths
     from gaitflow.muscles.wrapping import read_wrap_objects
     from gaitflow.ocp.contact import read_smooth_contacts
+    from gaitflow.ocp.guess import from_solution
 
     clock = time.perf_counter
     timings: dict[str, float] = {}
+    steps: list[dict[str, Any]] = []
+
+    def build(name: str, n: int, make: Callable[[], Any]) -> Any:
+        steps.append({"problem": name, "n_intervals": n, "load_average": os.getloadavg()[0]})
+        start = clock()
+        problem = make()
+        steps[-1].update(build_s=clock() - start, compiled=problem.ocp.compiled, cached_build=problem.ocp.cached_build)
+        return problem
+
+    def solve(problem: Any, parameters: Mapping[str, Any], guess: Mapping[str, np.ndarray]) -> Solution:
+        steps[-1]["load_average_solve"] = os.getloadavg()[0]
+        sol = problem.ocp.solve(parameters, guess)
+        r = sol.report
+        steps[-1].update(solve_s=r.wall_time_s, cpu_s=r.extra.get("cpu_time_s"), iterations=r.iterations,
+                         status=r.status, objective=r.objective)
+        return sol
+
     model = read_osim(model_path)
     contacts = read_smooth_contacts(model_path)
     coords = read_storage(coordinates_path).data
@@ -557,24 +602,50 @@ def predict_2d_chain(model_path, coordinates_path, grf_path, loads_path, *, n_in
                                        samples=300, order=4)
     timings["surrogates_s"] = clock() - start
     muscles = MuscleSet.from_osim(model_path, activation_dynamics_smoothing=10.0)
+    n = n_intervals
     start = clock()
-    torque = build_track_2d(model, contacts, n_intervals=n_intervals, final_time=final_time)
-    ref = reference_on_mesh(coords, grf, torque.coordinates, n_intervals, final_time)
-    tsol = torque.ocp.solve(torque.parameters(ref, {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}), torque.guess(ref))
+    torque = build("torque_track", n, lambda: build_track_2d(model, contacts, n_intervals=n, final_time=final_time,
+                                                             ipopt=ipopt))
+    ref = reference_on_mesh(coords, grf, torque.coordinates, n, final_time)
+    tsol = solve(torque, torque.parameters(ref, {"w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1}), torque.guess(ref))
     timings["torque_track_s"] = clock() - start
+
+    def gait_2d(mode: str, m: int) -> GaitProblem2D:
+        return build_gait_2d(model, contacts, muscles, polys, mode=mode, n_intervals=m, final_time=final_time,
+                             bounds=bounds, ipopt=ipopt)
+
     start = clock()
-    track = build_gait_2d(model, contacts, muscles, polys, mode="track", n_intervals=n_intervals,
-                          final_time=final_time, bounds=bounds)
+    track = build("muscle_track", n, lambda: gait_2d("track", n))
     timings["muscle_track_build_s"] = clock() - start
     params = {"q_ref": ref["q"], "grf_ref": ref["grf"], "w_q": 10.0, "w_grf": 1.0, "w_effort": 0.1, "w_reserve": 0.1}
-    msol = track.ocp.solve(params, {"q": tsol.states["q"], "qd": tsol.states["qd"], "qdd": tsol.controls["qdd"],
-                                    "a": np.full(len(muscles.names), 0.2), "e": np.full(len(muscles.names), 0.2)})
+    nm = len(muscles.names)
+    start = clock()
+    msol = solve(track, params, {"q": tsol.states["q"], "qd": tsol.states["qd"], "qdd": tsol.controls["qdd"],
+                                 "a": np.full(nm, 0.2), "e": np.full(nm, 0.2)})
+    timings["muscle_track_solve_s"] = clock() - start
+    timings["track_chain_s"] = (timings["surrogates_s"] + timings["torque_track_s"] + timings["muscle_track_build_s"]
+                                + timings["muscle_track_solve_s"])
     tx = track.coordinates.index("pelvis_tx")
     speed = float((ref["q"][tx, -1] - ref["q"][tx, 0]) / final_time)
+    meshes = tuple(continuation)
+    if any(m >= n for m in meshes) or list(meshes) != sorted(meshes):
+        raise ValueError(f"continuation meshes must be increasing and coarser than {n} intervals, got {meshes}")
+    previous, previous_ocp = msol, track.ocp
     start = clock()
-    predict = build_gait_2d(model, contacts, muscles, polys, mode="predict", n_intervals=n_intervals,
-                            final_time=final_time, bounds=bounds)
+    for m in meshes:
+        coarse = build("predict_continuation", m, lambda m=m: gait_2d("predict", m))
+        previous = solve(coarse, {"speed": speed}, from_solution(previous, m, ocp=previous_ocp))
+        previous_ocp = coarse.ocp
+    timings["predict_continuation_s"] = clock() - start
+    start = clock()
+    predict = build("predict", n, lambda: gait_2d("predict", n))
     timings["predict_build_s"] = clock() - start
-    psol = predict.ocp.solve({"speed": speed}, {**msol.states, **msol.controls})
-    return Chain2D(model, ref, fit, track, msol, predict, psol, speed, timings)
-
+    start = clock()
+    if collocation_guess is None:
+        collocation_guess = bool(meshes) or n >= 25
+    first = (from_solution(previous, n, ocp=previous_ocp) if collocation_guess
+             else from_solution(previous, n))
+    psol = solve(predict, {"speed": speed}, first)
+    timings["predict_solve_s"] = clock() - start
+    timings["predict_s"] = timings["predict_continuation_s"] + timings["predict_build_s"] + timings["predict_solve_s"]
+    return Chain2D(model, ref, fit, track, msol, predict, psol, speed, timings, tsol, steps)

@@ -74,7 +74,7 @@ def run_predict_2d(model_path: str | Path, coordinates_path: str | Path, grf_pat
     report["pelvis_residual_max"] = 0.0
     meta = stage_metadata(
         "engine_reference", {"engine_reference": {"predict_2d": dict(settings)}}, problem="predict_2d", solver=report,
-        muscle_track_solver=chain.track_solution.report.as_dict(), timings_s=chain.timings,
+        muscle_track_solver=chain.track_solution.report.as_dict(), timings_s=chain.timings, steps=chain.steps,
         average_speed_m_s=chain.speed, gait_quality=gait_quality(problem.gait, table),
         note="pelvis unactuated (residuals constrained to zero); activations are states, excitations controls")
     return StageOutput(table, solution_units(list(table.columns), chain.model), meta)
