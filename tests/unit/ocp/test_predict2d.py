@@ -119,3 +119,39 @@ def test_gait_quality_measures(chain) -> None:
         == pytest.approx(1.0)
     assert quality["single_support_fraction"] > 0 and quality["double_support_fraction"] > 0
     assert quality["max_sliding_speed_m_s"] < 0.1
+
+
+def test_moco_comparison_smoke(tmp_path: Path) -> None:
+    """`make bench-moco`'s gaitflow side in its smoke mode (5 intervals, no Moco), so that the
+    script cannot rot: both records with their steps, load averages and timings."""
+    import json
+
+    from tests.benchmarks import moco_comparison
+
+    moco_comparison.main(["--smoke", "--out", str(tmp_path)])
+    track, predict = json.loads((tmp_path / "moco_comparison_smoke.json").read_text())
+    assert (track["problem"], predict["problem"]) == ("track", "predict")
+    for record in (track, predict):
+        assert record["tool"] == "gaitflow" and record["n_intervals"] == 5 and record["smoke"]
+        assert record["status"] == "Solve_Succeeded", record
+        assert {"wall_s", "solve_s", "cpu_s", "iterations", "objective", "load_average", "compiled",
+                "cached_build", "steps"} <= set(record)
+    assert [s["problem"] for s in track["steps"]] == ["torque_track", "muscle_track"]
+    assert predict["steps"][-1]["problem"] == "predict"
+
+
+def test_predict_2d_benchmark_smoke(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """tests/benchmarks/test_predict2d.py in its smoke mode (5 intervals), so that `make test`
+    (which skips tests/benchmarks) keeps it working: records with the engine benchmark's fields."""
+    import json
+
+    from tests.benchmarks import engine
+    from tests.benchmarks import test_predict2d as bench
+
+    monkeypatch.setenv("GAITFLOW_BENCH_SMOKE", "1")
+    monkeypatch.setenv("GAITFLOW_BENCH_OUT", str(tmp_path))
+    bench.test_predict_2d_benchmark()
+    records = json.loads((tmp_path / "predict_2d.json").read_text())
+    assert engine.check_records(records, "predict_2d.json") == []
+    assert [r["problem"] for r in records] == ["predict_2d", "predict_2d_warm", "predict_2d_warm"]
+    assert all(r["smoke"] and r["n_intervals"] == 5 for r in records)
