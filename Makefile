@@ -56,10 +56,13 @@ pytest: setup-test
 bench: setup-test
 	$(BIN)/python -m tests.benchmarks.engine
 
-# OpenSim Moco's example2DWalking (track, then predict) beside gaitflow's equivalents, same mesh.
-# Long: Moco's prediction takes tens of minutes on 2 cores. N=25 mesh intervals by default.
-N_INTERVALS ?= 25
-MOCO_TIMEOUT ?= 5400
+# OpenSim Moco's example2DWalking (track, then predict) beside gaitflow's equivalents, same mesh:
+# results/benchmarks/moco_comparison.json (+ moco_comparison_gait.json). 50 mesh intervals (the
+# example's mesh) by default; long: Moco's tracking takes ~10 min and its prediction much longer on
+# 2 cores, each run to completion within MOCO_TIMEOUT (s, per Moco problem). Run it on an otherwise
+# idle machine (every record carries the 1-minute load at its start).
+N_INTERVALS ?= 50
+MOCO_TIMEOUT ?= 3600
 bench-moco: setup-test
 	$(BIN)/python -m tests.benchmarks.moco_comparison --n-intervals $(N_INTERVALS) --moco-timeout $(MOCO_TIMEOUT)
 
