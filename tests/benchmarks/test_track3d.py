@@ -7,7 +7,7 @@ temporary directory, by the upstream stage functions the rules call (preprocess_
 scale_model, inverse_kinematics, inverse_dynamics); then the problem is built twice, cold (an empty
 compiled-function cache in the temporary directory) and cached (its library from that cache), and
 solved after each build from the first guess of ``run_track_3d`` (IK, pelvis height fitted to the
-measured vertical GRF, ID torques and clipped ID pelvis residuals; nominals from the data).
+measured vertical GRF, ID torques and clipped ID pelvis residuals).
 
 Records (a list, one per build): {problem: "track_3d", n_intervals, build_s, solve_s, wall_s (build +
 solve), cpu_s (solve), iterations, status, compiled, cached_build, load_average (1-minute load at the
@@ -34,7 +34,7 @@ from gaitflow.config import load_yaml, read_subject_sheet, validate_config
 from gaitflow.io import write_parquet
 from gaitflow.kinematics.stages import run_inverse_dynamics, run_inverse_kinematics
 from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
-from gaitflow.ocp.problems import build_track_3d, track_3d_scales
+from gaitflow.ocp.problems import build_track_3d
 from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 from gaitflow.studies.engine_reference.stages import track_3d_data
 
@@ -82,7 +82,7 @@ def _record(data, settings: dict, smoke: bool) -> dict:
     problem = build_track_3d(data.model, data.contacts, n_intervals=n, final_time=data.final_time,
                              residual_force=float(settings["residual_force_n"]),
                              residual_moment=float(settings["residual_moment_nm"]),
-                             scales=track_3d_scales(reference), compiled=False if smoke else None)
+                             compiled=False if smoke else None)
     build_s = time.perf_counter() - start
     sol = problem.ocp.solve(problem.parameters(reference, dict(settings["weights"])), problem.guess(reference))
     report = sol.report

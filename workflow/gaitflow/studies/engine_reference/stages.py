@@ -154,9 +154,11 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], ik_pat
                  trial_path: str | Path, events_path: str | Path, settings: Mapping[str, Any]) -> StageOutput:
     """Torque-driven tracking of a full-body trial with bounded pelvis residuals over the window of
     :func:`track_3d_window` (default: the first right gait cycle), tracking the workflow's IK and
-    the trial's GRF; first guess from them and from the inverse dynamics (torques, residuals), and
-    the variables and dynamics residuals scaled by their magnitudes in the data (``track_3d_scales``)."""
-    from gaitflow.ocp.problems import build_track_3d, track_3d_scales
+    the trial's GRF; first guess from them and from the inverse dynamics (torques, residuals).
+    (``track_3d_scales``, nominals from the data, is not used: 122 -> 75 iterations on the cycle at
+    10 intervals, but at 50 the ID-based dynamics scales of the MTP rows, where the model's toe
+    spheres act and the measured GRF applied to calcn does not, start IPOPT far off: > 20 min.)"""
+    from gaitflow.ocp.problems import build_track_3d
 
     data = track_3d_data(model_path, contact_files, ik_path, id_path, trial_path, events_path, settings)
     n = int(settings["n_intervals"])
@@ -164,7 +166,7 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], ik_pat
     clock = time.perf_counter()
     problem = build_track_3d(data.model, data.contacts, n_intervals=n, final_time=data.final_time,
                              residual_force=float(settings["residual_force_n"]),
-                             residual_moment=float(settings["residual_moment_nm"]), scales=track_3d_scales(reference))
+                             residual_moment=float(settings["residual_moment_nm"]))
     build_s = time.perf_counter() - clock
     table, report = _solve_tracking(problem, reference, settings, build_s,
                                     pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
