@@ -16,14 +16,12 @@ from gaitflow.muscles import wrapping as W
 from gaitflow.muscles.batch import BatchPoses, path_lengths
 from gaitflow.muscles.paths import MusclePath, PathPoint, PathWrap, path_length, read_muscle_paths, read_wrap_objects
 
-from .test_paths import MODELS, N_STATES, _opensim
+from .test_paths import MODELS, N_STATES
 
 
 @pytest.fixture(scope="module")
-def opensim_states(tmp_path_factory: pytest.TempPathFactory) -> dict[str, list[dict]]:
-    keys = list(MODELS)
-    jobs = [{"function": "model_states", "model": str(MODELS[k]), "n": N_STATES[k], "seed": 3} for k in keys]
-    return dict(zip(keys, _opensim(jobs, tmp_path_factory.mktemp("opensim_batch"))))
+def opensim_states(opensim_ref) -> dict[str, list[dict]]:
+    return {k: opensim_ref("path_states", model=str(MODELS[k]), n=N_STATES[k], seed=3) for k in MODELS}
 
 
 def _batch(states: list[dict]) -> BatchPoses:
