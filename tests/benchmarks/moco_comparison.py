@@ -68,12 +68,15 @@ def run_moco(problem: str, n_intervals: int, workdir: Path, timeout: float, gues
 
 
 def moco_trajectories(path: Path) -> dict[str, np.ndarray]:
-    """Coordinates of a Moco solution .sto by OpenSim coordinate name (rad, m)."""
+    """Coordinates of a Moco solution .sto by OpenSim coordinate name (rad, m): read_storage names
+    the state columns /jointset/<joint>/<coordinate>/value by the coordinate (speeds <name>.speed)."""
     table = read_storage(path).data
     out = {"time": table["time"].to_numpy()}
     for col in table.columns:
         if col.endswith("/value") and col.startswith("/jointset/"):
             out[col.split("/")[-2]] = table[col].to_numpy()
+        elif col != "time" and "/" not in col and "." not in col:
+            out[col] = table[col].to_numpy()
     return out
 
 
