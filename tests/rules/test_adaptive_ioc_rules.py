@@ -6,14 +6,12 @@ run of the default target show which jobs an edit reruns."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from gaitflow.io import read_parquet
 from gaitflow.ocp.gait import mirror_permutation
-from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
+from tests.workflow_copy import Workflow, bump_stage_version, edit_config, jobs_by_study
 
 pytestmark = pytest.mark.snakemake
 
@@ -103,25 +101,15 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
 # ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
-
-
-@pytest.fixture
-def run_copy(finished: Path, tmp_path: Path) -> Workflow:
-    return copy_run(finished, tmp_path / "wf")
-
-
-def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["adaptive_ioc"]["ga"].update(population=12))
-    jobs = run_copy.scheduled()
+def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["adaptive_ioc"]["ga"].update(population=12))
+    jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"adaptive_ioc": {"adaptive_ioc_ga", "adaptive_ioc_report"}}
     assert sorted(w["subject"] for r, w in jobs if r == "adaptive_ioc_ga") == [f"p{i:02d}" for i in range(1, 11)]
 
 
-def test_a_stage_version_bump_reruns_the_study_and_its_report(run_copy: Workflow) -> None:
-    bump_stage_version(run_copy, "adaptive_ioc")
-    jobs = run_copy.scheduled()
+def test_a_stage_version_bump_reruns_the_study_and_its_report(stubbed_copy: Workflow) -> None:
+    bump_stage_version(stubbed_copy, "adaptive_ioc")
+    jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"adaptive_ioc": {"adaptive_ioc_reference", "adaptive_ioc_run", "adaptive_ioc_ga",
                                                     "adaptive_ioc_eta_grid", "adaptive_ioc_report"}}

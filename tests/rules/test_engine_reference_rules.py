@@ -5,14 +5,12 @@ other studies: dry runs on a stubbed run of the default target."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 import yaml
 
 from gaitflow.io import read_parquet
-from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
+from tests.workflow_copy import Workflow, bump_stage_version, edit_config, jobs_by_study
 
 pytestmark = pytest.mark.snakemake
 
@@ -75,32 +73,22 @@ def test_default_target_includes_the_reference_problems(tracked: Workflow) -> No
 # ---- caching on a stubbed run of the default target: the study's jobs and no others --------------
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
+def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow) -> None:
+    assert stubbed_copy.scheduled() == []
+    edit_config(stubbed_copy, lambda c: c.setdefault("engine_reference", {}).update(track_3d={"n_intervals": 12}))
+    assert jobs_by_study(stubbed_copy.scheduled()) == {"engine_reference": {"track_3d"}}
 
 
-@pytest.fixture
-def run_copy(finished: Path, tmp_path: Path) -> Workflow:
-    return copy_run(finished, tmp_path / "wf")
-
-
-def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
-    assert run_copy.scheduled() == []
-    edit_config(run_copy, lambda c: c.setdefault("engine_reference", {}).update(track_3d={"n_intervals": 12}))
-    assert jobs_by_study(run_copy.scheduled()) == {"engine_reference": {"track_3d"}}
-
-
-def test_other_studies_edits_leave_the_reference_problems(run_copy: Workflow) -> None:
+def test_other_studies_edits_leave_the_reference_problems(stubbed_copy: Workflow) -> None:
     def edit(config: dict) -> None:
         config["studies"]["tracking_formulations"]["n_intervals"] = 9
         config["studies"]["force_sharing"]["max_cycles"] = 3
         config["studies"]["adaptive_ioc"]["ga"]["population"] = 12
 
-    edit_config(run_copy, edit)
-    assert set(jobs_by_study(run_copy.scheduled())) == {"tracking_formulations", "force_sharing", "adaptive_ioc"}
+    edit_config(stubbed_copy, edit)
+    assert set(jobs_by_study(stubbed_copy.scheduled())) == {"tracking_formulations", "force_sharing", "adaptive_ioc"}
 
 
-def test_a_stage_version_bump_reruns_the_three_problems(run_copy: Workflow) -> None:
-    bump_stage_version(run_copy, "engine_reference")
-    assert jobs_by_study(run_copy.scheduled()) == {"engine_reference": {"track_2d", "predict_2d", "track_3d"}}
+def test_a_stage_version_bump_reruns_the_three_problems(stubbed_copy: Workflow) -> None:
+    bump_stage_version(stubbed_copy, "engine_reference")
+    assert jobs_by_study(stubbed_copy.scheduled()) == {"engine_reference": {"track_2d", "predict_2d", "track_3d"}}

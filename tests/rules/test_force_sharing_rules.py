@@ -4,13 +4,11 @@ show which jobs an edit reruns."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import numpy as np
 import pandas as pd
 import pytest
 
-from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
+from tests.workflow_copy import Workflow, bump_stage_version, edit_config, jobs_by_study
 
 pytestmark = pytest.mark.snakemake
 
@@ -47,33 +45,23 @@ def test_counterexample_rule_writes_the_interface_file(workflow_copy: Workflow) 
 # ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
-
-
-@pytest.fixture
-def run_copy(finished: Path, tmp_path: Path) -> Workflow:
-    return copy_run(finished, tmp_path / "wf")
-
-
-def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["force_sharing"].update(max_cycles=3))
-    assert jobs_by_study(run_copy.scheduled()) == {"force_sharing": {
+def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["force_sharing"].update(max_cycles=3))
+    assert jobs_by_study(stubbed_copy.scheduled()) == {"force_sharing": {
         "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report"}}
 
 
-def test_editing_one_datasets_muscles_reruns_only_that_dataset(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["force_sharing"]["muscles"]["ceinms_s06"].pop())
-    jobs = [(r, w) for r, w in run_copy.scheduled("force_sharing") if r != "force_sharing"]
+def test_editing_one_datasets_muscles_reruns_only_that_dataset(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["force_sharing"]["muscles"]["ceinms_s06"].pop())
+    jobs = [(r, w) for r, w in stubbed_copy.scheduled("force_sharing") if r != "force_sharing"]
     assert {w["subject"] for _, w in jobs} == {"ceinms_s06"}
     assert jobs_by_study(jobs) == {"force_sharing": {
         "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report"}}
 
 
-def test_a_stage_version_bump_reruns_the_study_and_its_reports(run_copy: Workflow) -> None:
-    bump_stage_version(run_copy, "force_sharing")
-    jobs = run_copy.scheduled()
+def test_a_stage_version_bump_reruns_the_study_and_its_reports(stubbed_copy: Workflow) -> None:
+    bump_stage_version(stubbed_copy, "force_sharing")
+    jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"force_sharing": {
         "force_sharing_frames", "force_sharing_reference", "force_sharing_identify", "force_sharing_report",
         "force_sharing_counterexample"}}

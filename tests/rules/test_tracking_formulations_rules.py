@@ -7,7 +7,6 @@ edit reruns (the crutch-trial settings leave the shipped trial's eight solve job
 from __future__ import annotations
 
 import re
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -17,7 +16,7 @@ import pytest
 from gaitflow.io import read_parquet, write_parquet
 from gaitflow.model.osim import load_model
 from gaitflow.studies.tracking_formulations.formulations import FORMULATIONS, GUESSES, LOCKED_27DOF, TOLERANCES
-from tests.workflow_copy import Workflow, bump_stage_version, copy_run, edit_config, jobs_by_study, stubbed_run
+from tests.workflow_copy import Workflow, bump_stage_version, edit_config, jobs_by_study
 
 pytestmark = pytest.mark.snakemake
 
@@ -131,16 +130,6 @@ def test_one_formulation_on_a_short_window_then_the_table(workflow_copy: Workflo
 TF_RULES = {"tracking_formulations_crutch_trial", "tracking_formulations_solve", "tracking_formulations_table"}
 
 
-@pytest.fixture(scope="module")
-def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    return stubbed_run(tmp_path_factory.getbasetemp() / "stubbed_all")
-
-
-@pytest.fixture
-def run_copy(finished: Path, tmp_path: Path) -> Workflow:
-    return copy_run(finished, tmp_path / "wf")
-
-
 def _solves(jobs: list[tuple[str, dict[str, str]]]) -> list[tuple[str, str]]:
     return sorted((w["trial"], w["formulation"]) for r, w in jobs if r == "tracking_formulations_solve")
 
@@ -149,39 +138,39 @@ def _tables(jobs: list[tuple[str, dict[str, str]]]) -> list[str]:
     return sorted(w["trial"] for r, w in jobs if r == "tracking_formulations_table")
 
 
-def test_editing_the_study_section_reruns_only_its_study_jobs(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(n_intervals=9))
-    jobs = run_copy.scheduled()
+def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["tracking_formulations"].update(n_intervals=9))
+    jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"tracking_formulations": TF_RULES}
     assert _solves(jobs) == [(t, f) for t in ("rajagopal_walk", "synthetic_crutch") for f in FORMULATIONS]
 
 
-def test_editing_the_crutch_trial_settings_leaves_the_shipped_trials_solves(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(
+def test_editing_the_crutch_trial_settings_leaves_the_shipped_trials_solves(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["tracking_formulations"].update(
         crutch_trial={"body_weight_fraction": 0.2}))
-    jobs = run_copy.scheduled("tracking_formulations")
+    jobs = stubbed_copy.scheduled("tracking_formulations")
     assert {r for r, _ in jobs} == TF_RULES | {"tracking_formulations"}
     assert _solves(jobs) == [("synthetic_crutch", f) for f in FORMULATIONS]  # not rajagopal_walk's eight
     assert _tables(jobs) == ["synthetic_crutch"]
 
 
-def test_the_shipped_trials_crutches_switch_leaves_the_crutch_trial(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(crutches={"enabled": True}))
-    jobs = run_copy.scheduled("tracking_formulations")
+def test_the_shipped_trials_crutches_switch_leaves_the_crutch_trial(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["tracking_formulations"].update(crutches={"enabled": True}))
+    jobs = stubbed_copy.scheduled("tracking_formulations")
     assert _solves(jobs) == [("rajagopal_walk", f) for f in FORMULATIONS]
     assert _tables(jobs) == ["rajagopal_walk"]
     assert "tracking_formulations_crutch_trial" not in {r for r, _ in jobs}
 
 
-def test_editing_a_table_setting_reruns_only_the_tables(run_copy: Workflow) -> None:
-    edit_config(run_copy, lambda c: c["studies"]["tracking_formulations"].update(same_solution_tol=1e-2))
-    jobs = run_copy.scheduled("tracking_formulations")
+def test_editing_a_table_setting_reruns_only_the_tables(stubbed_copy: Workflow) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["tracking_formulations"].update(same_solution_tol=1e-2))
+    jobs = stubbed_copy.scheduled("tracking_formulations")
     assert {r for r, _ in jobs} == {"tracking_formulations_table", "tracking_formulations"}
     assert _tables(jobs) == ["rajagopal_walk", "synthetic_crutch"]
 
 
-def test_a_stage_version_bump_reruns_the_study_and_its_table(run_copy: Workflow) -> None:
-    bump_stage_version(run_copy, "tracking_formulations")
-    jobs = run_copy.scheduled()
+def test_a_stage_version_bump_reruns_the_study_and_its_table(stubbed_copy: Workflow) -> None:
+    bump_stage_version(stubbed_copy, "tracking_formulations")
+    jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"tracking_formulations": TF_RULES}
     assert _tables(jobs) == ["rajagopal_walk", "synthetic_crutch"]
