@@ -53,6 +53,7 @@ engine_reference:
   track_3d:
     window: right_cycle       # the first right gait cycle (heel strike to heel strike, GRF events)
     n_intervals: 10           # quick preset; the full preset (config/full.yaml, the default) has 50
+    compile: false            # quick preset: at 10 intervals the C compile (~45-95 s) costs more than it saves (solve ~12 s either way)
 
 studies:
   tracking_formulations:

@@ -9,6 +9,7 @@ engine_reference:
   track_3d:
     window: right_cycle       # the whole first right gait cycle
     n_intervals: 50
+    compile: true
 studies:
   tracking_formulations:
     enabled: true

@@ -205,6 +205,10 @@ properties:
           duration_s: {type: number, exclusiveMinimum: 0, default: 0.5, description: "window length (s), window: time only"}
           residual_force_n: {type: number, exclusiveMinimum: 0, default: 10.0, description: "|pelvis residual force| bound (N)"}
           residual_moment_nm: {type: number, exclusiveMinimum: 0, default: 5.0, description: "|pelvis residual moment| bound (N m)"}
+          compile:
+            type: boolean
+            default: true
+            description: "compile the NLP to C (gcc -O0, cached on disk) before the solve; false: CasADi's virtual machine. Measured (2026-12-18, 2 cores, load ~3): 10 intervals, cold cache, compiled: 95 s compile + 11.7 s CPU solve, VM: 1.8 s build + 12.3 s CPU solve, 99 iterations both; at 50 intervals the compiled functions pay off"
           weights:
             type: object
             additionalProperties: false
