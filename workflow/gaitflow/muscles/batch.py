@@ -37,6 +37,14 @@ from gaitflow.muscles.paths import (
     MusclePath,
     _wrap_object,
 )
+from gaitflow.muscles.vec3 import add as _add
+from gaitflow.muscles.vec3 import axpy as _axpy
+from gaitflow.muscles.vec3 import cross as _cross
+from gaitflow.muscles.vec3 import det3 as _det3
+from gaitflow.muscles.vec3 import dist2 as _dist2
+from gaitflow.muscles.vec3 import dot as _dot
+from gaitflow.muscles.vec3 import mul as _mul
+from gaitflow.muscles.vec3 import sub as _sub
 
 __all__ = ["BatchPoses", "path_lengths"]
 
@@ -161,30 +169,6 @@ def _put(target: Vec, mask: np.ndarray, value: Vec) -> None:
         t[mask] = v
 
 
-def _sub(a: Vec, b: Vec) -> Vec:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _add(a: Vec, b: Vec) -> Vec:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _mul(s: Any, a: Vec) -> Vec:
-    return (s * a[0], s * a[1], s * a[2])
-
-
-def _axpy(a: Vec, s: Any, b: Vec) -> Vec:
-    return (a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2])
-
-
-def _dot(a: Vec, b: Vec) -> Any:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a: Vec, b: Vec) -> Vec:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def _norm(a: Vec) -> Any:
     return np.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
 
@@ -192,11 +176,6 @@ def _norm(a: Vec) -> Any:
 def _dist(a: Vec, b: Vec) -> Any:
     """paths._dist: its ``** 2`` is libm's pow (not always x * x to the last bit), so the same here."""
     return np.sqrt(_pow2(a[0] - b[0]) + _pow2(a[1] - b[1]) + _pow2(a[2] - b[2]))
-
-
-def _dist2(a: Vec, b: Vec) -> Any:
-    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
-    return d0 * d0 + d1 * d1 + d2 * d2
 
 
 def _unit_or_zero(a: Vec) -> tuple[Vec, Any]:
@@ -235,14 +214,6 @@ def _dist2_point_to_line(point: Vec, line_pt: Vec, line_dir: Vec) -> Any:
     d = _sub(line_pt, point)
     n = _unit(line_dir)
     return _dist2(d, _mul(_dot(d, n), n))
-
-
-def _det3(r0: Vec, r1: Vec, r2: Vec) -> Any:
-    return (
-        r0[0] * (r1[1] * r2[2] - r1[2] * r2[1])
-        - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0])
-        + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0])
-    )
 
 
 def _intersect_lines(p1: Vec, p2: Vec, p3: Vec, p4: Vec) -> tuple[Vec, Any, Vec, Any]:

@@ -54,6 +54,14 @@ import numpy as np
 from gaitflow.errors import ModelError
 from gaitflow.io.files import parse_xml, xml_numbers, xml_text
 from gaitflow.muscles.muscle_set import osim_defaults
+from gaitflow.muscles.vec3 import add as _add
+from gaitflow.muscles.vec3 import axpy as _axpy
+from gaitflow.muscles.vec3 import cross as _cross
+from gaitflow.muscles.vec3 import det3 as _det3
+from gaitflow.muscles.vec3 import dist2 as _dist2
+from gaitflow.muscles.vec3 import dot as _dot
+from gaitflow.muscles.vec3 import mul as _mul
+from gaitflow.muscles.vec3 import sub as _sub
 
 __all__ = [
     "NO_WRAP",
@@ -294,38 +302,8 @@ def _read_wrap_objects(model: ET.Element, path: Path) -> dict[str, WrapObject]:
 Vec = tuple  # (x, y, z) floats; plain tuples are much faster than numpy for 3-vectors
 
 
-def _sub(a: Vec, b: Vec) -> Vec:
-    return (a[0] - b[0], a[1] - b[1], a[2] - b[2])
-
-
-def _add(a: Vec, b: Vec) -> Vec:
-    return (a[0] + b[0], a[1] + b[1], a[2] + b[2])
-
-
-def _mul(s: float, a: Vec) -> Vec:
-    return (s * a[0], s * a[1], s * a[2])
-
-
-def _axpy(a: Vec, s: float, b: Vec) -> Vec:
-    """a + s * b"""
-    return (a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2])
-
-
-def _dot(a: Vec, b: Vec) -> float:
-    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
-
-
-def _cross(a: Vec, b: Vec) -> Vec:
-    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
-
-
 def _norm(a: Vec) -> float:
     return math.sqrt(a[0] * a[0] + a[1] * a[1] + a[2] * a[2])
-
-
-def _dist2(a: Vec, b: Vec) -> float:
-    d0, d1, d2 = a[0] - b[0], a[1] - b[1], a[2] - b[2]
-    return d0 * d0 + d1 * d1 + d2 * d2
 
 
 _EPS = 2.220446049250313e-16  # SimTK::Eps
@@ -373,14 +351,6 @@ def _dist2_point_to_line(point: Vec, line_pt: Vec, line_dir: Vec) -> float:
     d = _sub(line_pt, point)
     n = _unit(line_dir)
     return _dist2(d, _mul(_dot(d, n), n))
-
-
-def _det3(r0: Vec, r1: Vec, r2: Vec) -> float:
-    return (
-        r0[0] * (r1[1] * r2[2] - r1[2] * r2[1])
-        - r0[1] * (r1[0] * r2[2] - r1[2] * r2[0])
-        + r0[2] * (r1[0] * r2[1] - r1[1] * r2[0])
-    )
 
 
 _NAN3 = (math.nan, math.nan, math.nan)
