@@ -243,6 +243,49 @@ def _muscle_table(model) -> dict:
             for i in range(muscles.getSize())}
 
 
+def scale_factors_in_order(osim, scaler, generic, state, marker_file: str, scale_file: str
+                           ) -> tuple[dict, dict, dict]:
+    """The body scale factors of a ModelScaler, recomputed with its own functions in its scaling
+    order (measurements from ``marker_file``, then or before the manual ScaleSet), on the generic
+    model at ``state``; the factors OpenSim printed to ``scale_file``; the per-measurement factors."""
+    names = ["ground"] + [generic.getBodySet().get(i).getName() for i in range(generic.getBodySet().getSize())]
+    scale_set = osim.ScaleSet()
+    for name in names:
+        sc = osim.Scale()
+        sc.setSegmentName(name)
+        sc.setScaleFactors(osim.Vec3(1.0, 1.0, 1.0))
+        sc.setApply(True)
+        scale_set.cloneAndAppend(sc)
+    measurement_factors = {}
+    order = scaler.getScalingOrder()
+    for k in range(order.getSize()):
+        if order.get(k) == "measurements":
+            data = osim.MarkerData(marker_file)
+            data.convertToUnits(generic.getLengthUnits())
+            mset = scaler.getMeasurementSet()
+            for j in range(mset.getSize()):
+                meas = mset.get(j)
+                if not meas.getApply():
+                    continue
+                f = scaler.computeMeasurementScaleFactor(state, generic, data, meas)
+                measurement_factors[meas.getName()] = f
+                if not np.isnan(f):
+                    meas.applyScaleFactor(f, scale_set)
+        elif order.get(k) == "manualScale":
+            manual = scaler.getScaleSet()
+            for j in range(manual.getSize()):
+                if manual.get(j).getApply():
+                    for i in range(scale_set.getSize()):
+                        if scale_set.get(i).getSegmentName() == manual.get(j).getSegmentName():
+                            scale_set.get(i).setScaleFactors(manual.get(j).getScaleFactors())
+    factors = {scale_set.get(i).getSegmentName(): np.array(_vec3(scale_set.get(i).getScaleFactors()))
+               for i in range(scale_set.getSize())}
+    printed = osim.ScaleSet(scale_file)
+    printed_factors = {printed.get(i).getSegmentName(): np.array(_vec3(printed.get(i).getScaleFactors()))
+                       for i in range(printed.getSize())}
+    return factors, printed_factors, measurement_factors
+
+
 def scale_tool(setup: str, model: str, output_model: str, marker_file: str | None = None,
                scaling_order: list[str] | None = None, mass: float | None = None,
                preserve_mass_distribution: bool | None = None, time_range: list[float] | None = None,
@@ -297,41 +340,8 @@ def scale_tool(setup: str, model: str, output_model: str, marker_file: str | Non
         generic.printToXML(generic_out)
     state = generic.initSystem()
     generic.realizePosition(state)
-    names = ["ground"] + [generic.getBodySet().get(i).getName() for i in range(generic.getBodySet().getSize())]
-    scale_set = osim.ScaleSet()
-    for name in names:
-        sc = osim.Scale()
-        sc.setSegmentName(name)
-        sc.setScaleFactors(osim.Vec3(1.0, 1.0, 1.0))
-        sc.setApply(True)
-        scale_set.cloneAndAppend(sc)
-    measurement_factors = {}
-    order = scaler.getScalingOrder()
-    for k in range(order.getSize()):
-        if order.get(k) == "measurements":
-            data = osim.MarkerData(scaler.getMarkerFileName())
-            data.convertToUnits(generic.getLengthUnits())
-            mset = scaler.getMeasurementSet()
-            for j in range(mset.getSize()):
-                meas = mset.get(j)
-                if not meas.getApply():
-                    continue
-                f = scaler.computeMeasurementScaleFactor(state, generic, data, meas)
-                measurement_factors[meas.getName()] = f
-                if not np.isnan(f):
-                    meas.applyScaleFactor(f, scale_set)
-        elif order.get(k) == "manualScale":
-            manual = scaler.getScaleSet()
-            for j in range(manual.getSize()):
-                if manual.get(j).getApply():
-                    for i in range(scale_set.getSize()):
-                        if scale_set.get(i).getSegmentName() == manual.get(j).getSegmentName():
-                            scale_set.get(i).setScaleFactors(manual.get(j).getScaleFactors())
-    factors = {scale_set.get(i).getSegmentName(): np.array(_vec3(scale_set.get(i).getScaleFactors()))
-               for i in range(scale_set.getSize())}
-    printed = osim.ScaleSet(scale_file)
-    printed_factors = {printed.get(i).getSegmentName(): np.array(_vec3(printed.get(i).getScaleFactors()))
-                       for i in range(printed.getSize())}
+    factors, printed_factors, measurement_factors = scale_factors_in_order(
+        osim, scaler, generic, state, scaler.getMarkerFileName(), scale_file)
 
     scaled = osim.Model(output_model)
     scaled_state = scaled.initSystem()

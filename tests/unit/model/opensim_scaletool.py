@@ -20,6 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
+from tests.opensim_ref import scale_factors_in_order
+
 
 def _osim():
     import opensim as osim
@@ -92,41 +94,8 @@ def run(setup: str, model: str, marker_set: str, static: str, outdir: str,
     generic.printToXML(str(out / "generic.osim"))
     state = generic.initSystem()
     generic.realizePosition(state)
-    names = ["ground"] + [generic.getBodySet().get(i).getName() for i in range(generic.getBodySet().getSize())]
-    scale_set = osim.ScaleSet()
-    for name in names:
-        sc = osim.Scale()
-        sc.setSegmentName(name)
-        sc.setScaleFactors(osim.Vec3(1.0, 1.0, 1.0))
-        sc.setApply(True)
-        scale_set.cloneAndAppend(sc)
-    measurement_factors = {}
-    order = scaler.getScalingOrder()
-    for k in range(order.getSize()):
-        if order.get(k) == "measurements":
-            data = osim.MarkerData(static)
-            data.convertToUnits(generic.getLengthUnits())
-            mset = scaler.getMeasurementSet()
-            for j in range(mset.getSize()):
-                meas = mset.get(j)
-                if not meas.getApply():
-                    continue
-                f = scaler.computeMeasurementScaleFactor(state, generic, data, meas)
-                measurement_factors[meas.getName()] = f
-                if not np.isnan(f):
-                    meas.applyScaleFactor(f, scale_set)
-        elif order.get(k) == "manualScale":
-            manual = scaler.getScaleSet()
-            for j in range(manual.getSize()):
-                if manual.get(j).getApply():
-                    for i in range(scale_set.getSize()):
-                        if scale_set.get(i).getSegmentName() == manual.get(j).getSegmentName():
-                            scale_set.get(i).setScaleFactors(manual.get(j).getScaleFactors())
-    factors = {scale_set.get(i).getSegmentName(): np.array(_vec3(scale_set.get(i).getScaleFactors()))
-               for i in range(scale_set.getSize())}
-    printed = osim.ScaleSet(str(out / "scale_set.xml"))
-    printed_factors = {printed.get(i).getSegmentName(): np.array(_vec3(printed.get(i).getScaleFactors()))
-                       for i in range(printed.getSize())}
+    factors, printed_factors, measurement_factors = scale_factors_in_order(
+        osim, scaler, generic, state, static, str(out / "scale_set.xml"))
 
     result = {"factors": factors, "printed_factors": printed_factors, "measurement_factors": measurement_factors,
               "generic_markers": _markers(osim, generic), "final_model": str(final),
