@@ -26,16 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gaitflow.config import load_yaml, read_subject_sheet, validate_config
-from gaitflow.io import write_parquet
-from gaitflow.kinematics.stages import run_inverse_kinematics
+from gaitflow.config import load_yaml, validate_config
 from gaitflow.muscles.stages import run_muscle_geometry, write_muscle_geometry
 from gaitflow.muscles.store import load_muscles, save_muscles
-from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
-from gaitflow.signal.trial import preprocess_trial, write_preprocessed
+from tests.benchmarks.stage_inputs import rajagopal_walk_stages
 
 ROOT = Path(__file__).resolve().parents[2]
-STUDY, SUBJECT = "tracking_formulations", "rajagopal_walk"
 TARGET_S = 20.0
 SMOKE_MUSCLES = ["gaslat_r", "addlong_r", "recfem_r", "soleus_r"]
 
@@ -45,26 +41,12 @@ def _smoke() -> bool:
 
 
 def _stage_inputs(workdir: Path, config: dict, smoke: bool) -> dict[str, Path]:
-    """model.json, muscles.json, ik.parquet of the Rajagopal walk, as the upstream rules make them."""
-    sheet = read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml",
-                               base_dir=ROOT)
-    row = dict(sheet.row(STUDY, SUBJECT))
+    """model.json, muscles.json, ik.parquet of the Rajagopal walk, as the upstream rules make them
+    (smoke: the first 0.3 s and four muscles)."""
+    files = rajagopal_walk_stages(workdir, config, end_s=0.3 if smoke else None, inverse_dynamics=False)
     if smoke:
-        row["start_s"], row["end_s"] = 0.0, 0.3
-    files = {name: workdir / name for name in ("trial.parquet", "events.parquet", "cycles.parquet", "model.json",
-                                               "muscles.json", "muscles.parquet", "ik.parquet")}
-    trial = preprocess_trial(row, config["preprocess"], base_dir=ROOT)
-    write_preprocessed(trial, files["trial.parquet"], files["events.parquet"], files["cycles.parquet"])
-    model_settings = dict(config["model"])
-    model_settings["max_isometric_force"] = model_settings["max_isometric_force"][STUDY]
-    subject = build_subject_model(row, model_settings, base_dir=ROOT)
-    write_subject_model(subject, files["model.json"], files["muscles.json"], files["muscles.parquet"])
-    if smoke:
-        paths, wraps = load_muscles(files["muscles.json"])
-        save_muscles(files["muscles.json"], {m: paths[m] for m in SMOKE_MUSCLES}, wraps)
-    tasks = ROOT / row["ik_tasks_file"] if row.get("ik_tasks_file") else None
-    ik = run_inverse_kinematics(files["trial.parquet"], files["model.json"], config["kinematics"]["ik"], tasks)
-    write_parquet(files["ik.parquet"], ik.table, units=ik.units, metadata=ik.metadata)
+        paths, wraps = load_muscles(files["muscles"])
+        save_muscles(files["muscles"], {m: paths[m] for m in SMOKE_MUSCLES}, wraps)
     return files
 
 
@@ -80,7 +62,7 @@ def test_muscle_geometry_benchmark(tmp_path: Path) -> None:
     wall0, cpu0 = time.perf_counter(), time.process_time()
     status = "ok"
     try:
-        result = run_muscle_geometry(files["model.json"], files["muscles.json"], files["ik.parquet"], settings)
+        result = run_muscle_geometry(files["model"], files["muscles"], files["ik"], settings)
     except Exception as exc:  # recorded in the benchmark file; the assert below fails the test
         status, result = f"failed: {type(exc).__name__}: {exc}", None
     wall, cpu = time.perf_counter() - wall0, time.process_time() - cpu0

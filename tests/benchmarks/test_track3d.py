@@ -30,17 +30,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gaitflow.config import load_yaml, read_subject_sheet, validate_config
-from gaitflow.io import write_parquet
-from gaitflow.kinematics.stages import run_inverse_dynamics, run_inverse_kinematics
-from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
+from gaitflow.config import load_yaml, validate_config
 from gaitflow.ocp.problems import build_track_3d
-from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 from gaitflow.studies.engine_reference.stages import track_3d_data
+from tests.benchmarks.stage_inputs import rajagopal_walk_stages
 
 ROOT = Path(__file__).resolve().parents[2]
 DATA = ROOT / "data/opensim_rajagopal_walk"
-STUDY, SUBJECT = "tracking_formulations", "rajagopal_walk"
 TARGET_S, TARGET_BUILD_S, TARGET_CACHED_BUILD_S = 30.0, 60.0, 5.0
 SMOKE = {"n_intervals": 3, "window": "time", "start_s": 0.3, "duration_s": 0.1}
 
@@ -50,36 +46,9 @@ def _smoke() -> bool:
 
 
 def _stage_inputs(workdir: Path, config: dict, smoke: bool) -> dict[str, Path]:
-    """trial, events, ik and id of the Rajagopal walk, as the upstream rules make them."""
-    sheet = read_subject_sheet(ROOT / "config/subjects.tsv", ROOT / "workflow/schemas/subjects.schema.yaml",
-                               base_dir=ROOT)
-    row = dict(sheet.row(STUDY, SUBJECT))
-    if smoke:
-        row["start_s"], row["end_s"] = 0.0, 0.5
-    files = {name: workdir / name for name in ("trial.parquet", "events.parquet", "cycles.parquet", "model.json",
-                                               "muscles.json", "muscles.parquet", "ik.parquet", "id.parquet",
-                                               "grf_unfiltered.parquet")}
-    write_preprocessed(preprocess_trial(row, config["preprocess"], base_dir=ROOT), files["trial.parquet"],
-                       files["events.parquet"], files["cycles.parquet"],
-                       grf_unfiltered_path=files["grf_unfiltered.parquet"])
-    model_settings = dict(config["model"])
-    model_settings["max_isometric_force"] = model_settings["max_isometric_force"][STUDY]
-    write_subject_model(build_subject_model(row, model_settings, base_dir=ROOT), files["model.json"],
-                        files["muscles.json"], files["muscles.parquet"])
-    tasks = ROOT / row["ik_tasks_file"] if row.get("ik_tasks_file") else None
-    ik = run_inverse_kinematics(files["trial.parquet"], files["model.json"], config["kinematics"]["ik"], tasks)
-    write_parquet(files["ik.parquet"], ik.table, units=ik.units, metadata=ik.metadata)
-    forces, _ = run_inverse_dynamics(files["ik.parquet"], files["trial.parquet"], files["model.json"],
-                                     config["kinematics"]["id"], grf_path=_id_ground_reactions(files, config))
-    write_parquet(files["id.parquet"], forces.table, units=forces.units, metadata=forces.metadata)
-    return files
-
-
-def _id_ground_reactions(files: dict[str, Path], config: dict) -> Path:
-    """The ground reactions ID reads, as the rules choose them: as recorded (OpenSim's convention)
-    or as preprocessing filtered them."""
-    opensim = config["kinematics"]["id"].get("convention", "opensim") == "opensim"
-    return files["grf_unfiltered.parquet"] if opensim else files["trial.parquet"]
+    """trial, events, ik and id of the Rajagopal walk, as the upstream rules make them (smoke: the
+    first 0.5 s)."""
+    return rajagopal_walk_stages(workdir, config, end_s=0.5 if smoke else None)
 
 
 def _record(data, settings: dict, smoke: bool) -> dict:
@@ -121,7 +90,7 @@ def test_track_3d_benchmark(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> 
     files = _stage_inputs(tmp_path, config, smoke)
     data = track_3d_data(DATA / "subject_walk_scaled.osim", [DATA / "subject_walk_scaled_ContactGeometrySet.xml",
                                                               DATA / "subject_walk_scaled_ContactForceSet.xml"],
-                         files["ik.parquet"], files["id.parquet"], files["trial.parquet"], files["events.parquet"],
+                         files["ik"], files["id"], files["trial"], files["events"],
                          settings)
     monkeypatch.setenv("GAITFLOW_CACHE_DIR", str(tmp_path / "casadi"))  # cold: an empty cache
     records = [_record(data, settings, smoke)]

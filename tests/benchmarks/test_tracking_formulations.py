@@ -23,24 +23,20 @@ table, not asserted here: a loaded machine must not fail the benchmark.
 
 from __future__ import annotations
 
-import copy
 import json
 import os
 import tempfile
 from pathlib import Path
 from typing import Any
 
-from gaitflow.config import load_yaml, read_subject_sheet, validate_config
-from gaitflow.io import read_parquet, write_parquet
-from gaitflow.kinematics.stages import run_inverse_dynamics, run_inverse_kinematics
+from gaitflow.config import load_yaml, validate_config
+from gaitflow.io import read_parquet
 from gaitflow.model.osim import load_model
-from gaitflow.muscles.subject_model import build_subject_model, write_subject_model
-from gaitflow.signal.trial import preprocess_trial, write_preprocessed
 from gaitflow.studies.tracking_formulations import formulations as F
 from gaitflow.studies.tracking_formulations.crutches import prepare_model
+from tests.benchmarks.stage_inputs import rajagopal_walk_stages
 
 ROOT = Path(__file__).resolve().parents[2]
-SUBJECT = "rajagopal_walk"
 STUDY = "tracking_formulations"
 TARGET_S = {"D1": 30.0, "C1": 60.0}
 FULL = {"window_s": None, "n_intervals": 50}  # config/full.yaml: the whole cycle, 50 intervals
@@ -54,26 +50,7 @@ def smoke() -> bool:
 def study_inputs(directory: Path) -> tuple[dict[str, Any], dict[str, Any], Any, F.TrialReference]:
     """(study settings, solver settings, model, reference) of the shipped walk, through the stages."""
     config = validate_config(load_yaml(ROOT / "config/config.yaml"), ROOT / "workflow/schemas/config.schema.yaml")
-    sheet = read_subject_sheet(ROOT / config["subjects"], ROOT / "workflow/schemas/subjects.schema.yaml",
-                               base_dir=ROOT)
-    row = sheet.row(STUDY, SUBJECT)
-    paths = {k: directory / f"{k}.parquet" for k in ("trial", "events", "cycles", "ik", "id", "residuals",
-                                                     "parameters", "grf_unfiltered")}
-    paths["model"], paths["muscles"] = directory / "model.json", directory / "muscles.json"
-    write_preprocessed(preprocess_trial(row, config["preprocess"], base_dir=ROOT), paths["trial"], paths["events"],
-                       paths["cycles"], grf_unfiltered_path=paths["grf_unfiltered"])
-    model_settings = copy.deepcopy(config["model"])
-    model_settings["max_isometric_force"] = model_settings["max_isometric_force"][STUDY]
-    write_subject_model(build_subject_model(row, model_settings, base_dir=ROOT), paths["model"], paths["muscles"],
-                        paths["parameters"])
-    tasks = ROOT / row["ik_tasks_file"] if row.get("ik_tasks_file") else None
-    ik = run_inverse_kinematics(paths["trial"], paths["model"], config["kinematics"]["ik"], tasks)
-    write_parquet(paths["ik"], ik.table, units=ik.units, metadata=ik.metadata)
-    recorded = config["kinematics"]["id"].get("convention", "opensim") == "opensim"  # as the rules choose
-    forces, residuals = run_inverse_dynamics(paths["ik"], paths["trial"], paths["model"], config["kinematics"]["id"],
-                                             grf_path=paths["grf_unfiltered"] if recorded else paths["trial"])
-    write_parquet(paths["id"], forces.table, units=forces.units, metadata=forces.metadata)
-    write_parquet(paths["residuals"], residuals.table, units=residuals.units, metadata=residuals.metadata)
+    paths = rajagopal_walk_stages(directory, config)
 
     settings = {**config["studies"][STUDY], **(SMOKE if smoke() else FULL)}
     model = prepare_model(load_model(paths["model"]), settings, crutches=settings["crutches"]["enabled"],
