@@ -17,9 +17,11 @@ from __future__ import annotations
 
 import logging
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pandas as pd
@@ -63,6 +65,56 @@ def _check_error(err: DataError, path: Path) -> None:
     assert str(path) in str(err), f"the error does not name the file: {err}"
 
 
+def _read_or_check_error(read: Callable[[], Any], path: Path, bad_cell: tuple[int, int] | None
+                         ) -> tuple[Any, list[str]]:
+    """(what ``read()`` returned, the warnings it logged), or (None, warnings) when it raised a
+    DataError, which must name ``path`` and, where given, the ``bad_cell`` (line, column)."""
+    with _captured_warnings() as warnings:
+        try:
+            return read(), warnings
+        except DataError as err:
+            _check_error(err, path)
+            if bad_cell is not None:
+                assert (err.line, err.column) == bad_cell, str(err)
+            return None, warnings
+
+
+@dataclass
+class _Damage:
+    """A damaged file: its text, whether reading it must fail, the (line, column) the error must
+    name, and for a missing cell (data row, column, the cell's text, fields in its line)."""
+
+    text: str
+    must_fail: bool = False
+    bad_cell: tuple[int, int] | None = None
+    missing: tuple[int, int, str, int] | None = None
+
+
+def _damage(text: str, lines: list[str], rows: list[int], mutation: str, data: st.DataObject) -> _Damage | None:
+    """The mutations every tab-separated reader meets alike (a cut file, a row short of a field, an
+    empty or NaN cell, a cell that is not a number); None for the others (e.g. shuffle)."""
+    if mutation == "truncate":
+        return _Damage(text[: data.draw(st.integers(1, len(text) - 1), label="cut at")])
+    if mutation == "drop_field":
+        i = data.draw(st.sampled_from(rows), label="row")
+        fields = lines[i].split("\t")
+        del fields[data.draw(st.integers(0, len(fields) - 1), label="field")]
+        return _Damage("\n".join([*lines[:i], "\t".join(fields), *lines[i + 1:]]) + "\n", must_fail=True)
+    if mutation not in ("missing_cell", "bad_cell"):
+        return None
+    r = data.draw(st.integers(0, len(rows) - 1), label="row")
+    fields = lines[rows[r]].split("\t")
+    col = data.draw(st.integers(0, len(fields) - 1), label="column")
+    if mutation == "missing_cell":
+        fields[col] = data.draw(st.sampled_from(["", "nan", "NaN"]), label="cell")
+        damage = _Damage("", missing=(r, col, fields[col], len(fields)))
+    else:
+        fields[col] = data.draw(st.sampled_from(["abc", "1.2.3", "inf", "-Infinity", "0x1F", "--1"]))
+        damage = _Damage("", must_fail=True, bad_cell=(rows[r] + 1, col + 1))
+    damage.text = "\n".join([*lines[:rows[r]], "\t".join(fields), *lines[rows[r] + 1:]]) + "\n"
+    return damage
+
+
 # ----------------------------------------------------------------------------- TRC
 @st.composite
 def marker_tables(draw: st.DrawFn) -> MarkerTrajectories:
@@ -102,29 +154,15 @@ def test_trc_reader_gives_the_right_table_or_names_the_file(markers: MarkerTraje
         expected = MarkerTrajectories(markers.time, list(markers.names), markers.positions.copy(), markers.rate_hz)
         must_fail = False
         bad_cell: tuple[int, int] | None = None
-        if mutation == "truncate":
-            text = text[: data.draw(st.integers(1, len(text) - 1), label="cut at")]
-        elif mutation == "drop_field":
-            i = data.draw(st.sampled_from(rows), label="row")
-            fields = lines[i].split("\t")
-            del fields[data.draw(st.integers(0, len(fields) - 1), label="field")]
-            lines[i] = "\t".join(fields)
-            text, must_fail = "\n".join(lines) + "\n", True
-        elif mutation in ("missing_cell", "bad_cell"):
-            r = data.draw(st.integers(0, len(rows) - 1), label="row")
-            fields = lines[rows[r]].split("\t")
-            col = data.draw(st.integers(0, len(fields) - 1), label="column")
-            if mutation == "missing_cell":
-                fields[col] = data.draw(st.sampled_from(["", "nan", "NaN"]), label="cell")
+        damage = _damage(text, lines, rows, mutation, data)
+        if damage is not None:
+            text, must_fail, bad_cell = damage.text, damage.must_fail, damage.bad_cell
+            if damage.missing is not None:
+                r, col = damage.missing[:2]
                 if col == 1:
                     must_fail = True  # a frame without a time stamp
                 elif col >= 2:
                     expected.positions[r, (col - 2) // 3] = np.nan  # the whole marker is missing there
-            else:
-                fields[col] = data.draw(st.sampled_from(["abc", "1.2.3", "inf", "-Infinity", "0x1F", "--1"]))
-                must_fail, bad_cell = True, (rows[r] + 1, col + 1)
-            lines[rows[r]] = "\t".join(fields)
-            text = "\n".join(lines) + "\n"
         elif mutation == "shuffle":
             order = data.draw(st.permutations(range(len(markers.names))), label="marker order")
             for i in [3, *rows]:
@@ -134,14 +172,9 @@ def test_trc_reader_gives_the_right_table_or_names_the_file(markers: MarkerTraje
             text = "\n".join(lines) + "\n"
         path.write_text(text)
 
-        with _captured_warnings() as warnings:
-            try:
-                read = read_trc(path)
-            except DataError as err:
-                _check_error(err, path)
-                if bad_cell is not None:
-                    assert (err.line, err.column) == bad_cell, str(err)
-                return
+        read, warnings = _read_or_check_error(lambda: read_trc(path), path, bad_cell)
+        if read is None:
+            return
         assert not must_fail, f"{mutation}: read without an error"
         if not _same_markers(read, expected):
             # only a file cut inside its last number, with every field and NumFrames intact, may read so
@@ -185,28 +218,14 @@ def test_storage_reader_gives_the_right_table_or_names_the_file(table: pd.DataFr
         expected = table.copy()
         must_fail = False
         bad_cell: tuple[int, int] | None = None
-        if mutation == "truncate":
-            text = text[: data.draw(st.integers(1, len(text) - 1), label="cut at")]
-        elif mutation == "drop_field":
-            i = data.draw(st.sampled_from(rows), label="row")
-            fields = lines[i].split("\t")
-            del fields[data.draw(st.integers(0, len(fields) - 1), label="field")]
-            lines[i] = "\t".join(fields)
-            text, must_fail = "\n".join(lines) + "\n", True
-        elif mutation in ("missing_cell", "bad_cell"):
-            r = data.draw(st.integers(0, len(rows) - 1), label="row")
-            fields = lines[rows[r]].split("\t")
-            col = data.draw(st.integers(0, len(fields) - 1), label="column")
-            if mutation == "missing_cell":
-                fields[col] = data.draw(st.sampled_from(["", "nan", "NaN"]), label="cell")
+        damage = _damage(text, lines, rows, mutation, data)
+        if damage is not None:
+            text, must_fail, bad_cell = damage.text, damage.must_fail, damage.bad_cell
+            if damage.missing is not None:
+                r, col, value, n_fields = damage.missing
                 # a missing time stamp is an error; so is an empty LAST cell, which reads as a trailing tab
-                must_fail = col == 0 or (fields[col] == "" and col == len(fields) - 1)
+                must_fail = col == 0 or (value == "" and col == n_fields - 1)
                 expected.iloc[r, col] = np.nan
-            else:
-                fields[col] = data.draw(st.sampled_from(["abc", "1.2.3", "inf", "-Infinity", "0x1F", "--1"]))
-                must_fail, bad_cell = True, (rows[r] + 1, col + 1)
-            lines[rows[r]] = "\t".join(fields)
-            text = "\n".join(lines) + "\n"
         elif mutation == "shuffle":
             order = [0, *data.draw(st.permutations(range(1, table.shape[1])), label="column order")]
             for i in [first - 1, *rows]:
@@ -215,14 +234,9 @@ def test_storage_reader_gives_the_right_table_or_names_the_file(table: pd.DataFr
             text = "\n".join(lines) + "\n"
         path.write_text(text)
 
-        with _captured_warnings() as warnings:
-            try:
-                read = read_storage(path).data
-            except DataError as err:
-                _check_error(err, path)
-                if bad_cell is not None:
-                    assert (err.line, err.column) == bad_cell, str(err)
-                return
+        read, warnings = _read_or_check_error(lambda: read_storage(path).data, path, bad_cell)
+        if read is None:
+            return
         assert not must_fail, f"{mutation}: read without an error"
         if not _same_table(read, expected):
             assert mutation == "truncate" and not text.endswith("\n"), mutation
