@@ -96,7 +96,7 @@ def markdown(records: list[dict]) -> str:
         lines.append(f"| {r['problem']} | {_fmt(r.get('n_intervals'))} | {_fmt(r.get('build_s'))} | "
                      f"{_fmt(r.get('solve_s'), 3)} | {_fmt(r.get('wall_s'))} | {_fmt(r.get('iterations'))} | "
                      f"{r.get('status')} | {r.get('compiled')} | {r.get('cached_build')} | "
-                     f"{_fmt(r.get('load_average'))} | {target} | {'yes' if met and all(met) else 'no'} |")
+                     f"{_fmt(r.get('load_average'))} | {target} | {('yes' if all(met) else 'no') if met else '-'} |")
     return "\n".join(lines) + "\n"
 
 

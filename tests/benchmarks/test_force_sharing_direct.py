@@ -91,7 +91,9 @@ def run(n_frames: int = 100, n_muscles: int = 35, out_dir: Path | None = None) -
                 "cold_iterations": int(cold.iterations),
                 "fallback_frames": int(sum(s.solver.extra.get("fallback_frames", 0) for s in (cold, warm))),
                 "sensitivity_s": round(sens, 4), "torque_error_nm": float(np.abs(torque - d.torques).max()),
-                "compiled": False, "cached_build": False, "load_average": round(load, 2), "target_s": TARGET_S})
+                "compiled": False, "cached_build": False, "load_average": round(load, 2),
+                # the target is the default method's; IPOPT on the all-frames NLP is the fallback
+                "target_s": TARGET_S if method == "batched" else None})
             first = False
     for rec in records:
         other = "ipopt" if rec["method"] == "batched" else "batched"

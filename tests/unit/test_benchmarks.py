@@ -30,6 +30,8 @@ def test_table_says_whether_the_target_was_met() -> None:
     rows = markdown([_record(solve_s=2.0, target_s=3.0, build_s=6.0, target_build_s=5.0),
                      _record(solve_s=2.0, target_s=3.0, build_s=1.0, target_build_s=5.0)]).splitlines()
     assert rows[2].endswith("| no |") and rows[3].endswith("| yes |")
+    # a record without a target (e.g. a warm re-solve, the fallback method) is neither met nor missed
+    assert markdown([_record(solve_s=2.0)]).splitlines()[2].endswith("| - | - |")
 
 
 def test_track_2d_benchmark_smoke() -> None:

@@ -18,4 +18,5 @@ def test_benchmark_smoke(tmp_path, monkeypatch):
     assert len(records) == 4 and {r["method"] for r in records} == {"batched", "ipopt"}
     for r in records:
         assert FIELDS <= set(r) and r["problem"] == "force_sharing_direct" and r["n_frames"] == 5
-        assert r["target_s"] == 0.05 and r["status"] == "Solve_Succeeded"
+        # the 50 ms target is the default (batched) method's; the IPOPT fallback has none
+        assert r["target_s"] == (0.05 if r["method"] == "batched" else None) and r["status"] == "Solve_Succeeded"
