@@ -610,9 +610,17 @@ def aioc_method_subjects():
     """Participants of the bilevel IOC and the methods table (studies.adaptive_ioc.bilevel.participants)."""
     if not study_enabled("adaptive_ioc"):
         return []
-    if aioc_config()["bilevel"]["participants"] == "synthetic":
+    chosen = aioc_config()["bilevel"]["participants"]
+    known = ["synthetic"] + aioc_cohort() + aioc_measured()
+    if chosen == "synthetic":
         return ["synthetic"]
-    return ["synthetic"] + aioc_cohort() + aioc_measured()
+    if chosen == "all":
+        return known
+    unknown = [s for s in chosen if s not in known]
+    if unknown:
+        raise ValueError(f"config key studies.adaptive_ioc.bilevel.participants: {unknown} are not participants of "
+                         f"the study (expected synthetic, the cohort {aioc_cohort()} or the measured {aioc_measured()})")
+    return [s for s in known if s in chosen]  # (in the study's order)
 
 
 def aioc_methods_files():
