@@ -627,11 +627,30 @@ properties:
                 default: reference
                 description: "trial inner solves of steps above warm_step: cold from the reference's trajectories (F one function of w, on the reference's branch of J_inner's local optima) or warm from the current solution (follows the start's branch; stalls from the mixed and larger starts)"
               warm_step: {type: number, minimum: 0, default: 0.05, description: "steps with an infinity norm up to this are solved warm from the current solution"}
-              interval_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95, description: "level of the weights' Laplace intervals (table_methods)"}
+              interval_level: {type: number, exclusiveMinimum: 0, exclusiveMaximum: 1, default: 0.95, description: "level of the weights' Laplace and bootstrap intervals (table_methods, table_weight_intervals)"}
+              noise:
+                type: object
+                additionalProperties: false
+                default: {}
+                description: "reference noise SD of the identifiability intervals (Laplace covariance at this noise, and its bootstrap): what a recorded reference would carry; the SYNTHETIC references have none"
+                properties:
+                  angle_rad: {type: number, exclusiveMinimum: 0, default: 0.017453, description: "joint angles (hip, knee, ankle), rad (1 deg)"}
+                  grf_bw: {type: number, exclusiveMinimum: 0, default: 0.01, description: "ground reaction forces x, y, body weights (1 %)"}
+              bootstrap:
+                type: object
+                additionalProperties: false
+                default: {}
+                description: "parametric bootstrap over the reference noise (bilevel.noise) of each bilevel result: resamples re-identified by warm chord Gauss-Newton steps"
+                properties:
+                  resamples: {type: integer, minimum: 0, default: 0, description: "0 = none (quick preset); >= 50 to check the Laplace intervals"}
+                  iterations: {type: integer, minimum: 1, default: 3, description: "chord Gauss-Newton steps (one warm inner solve each) per resample"}
+                  seed: {type: integer, default: 0}
               participants:
-                enum: [synthetic, all]
+                oneOf:
+                  - enum: [synthetic, all]
+                  - {type: array, items: {type: string}, minItems: 1, uniqueItems: true}
                 default: synthetic
-                description: "who the bilevel IOC and the methods table run on: the SYNTHETIC participant with known weights from every start (quick preset; ~2 min per start), or also the cohort and the measured gait (full preset)"
+                description: "who the bilevel IOC and the methods table run on: the SYNTHETIC participant with known weights from every start (quick preset; ~2 min per start), or also the cohort and the measured gait (all; full preset), or a list of participants (synthetic, cohort sheet ids, the measured subject), e.g. [p05, p09]"
           anthropometry:
             type: object
             additionalProperties: false
