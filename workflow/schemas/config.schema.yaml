@@ -645,6 +645,10 @@ properties:
                   resamples: {type: integer, minimum: 0, default: 0, description: "0 = none (quick preset); >= 50 to check the Laplace intervals"}
                   iterations: {type: integer, minimum: 1, default: 3, description: "chord Gauss-Newton steps (one warm inner solve each) per resample"}
                   seed: {type: integer, default: 0}
+              start:
+                enum: [initial, adaptive_ioc]
+                default: initial
+                description: "where each bilevel run starts: the study's initial weights of the start (as the adaptive IOC), or the adaptive IOC's identified weights of the same participant and start (its solves then count in the bilevel's)"
               participants:
                 oneOf:
                   - enum: [synthetic, all]
