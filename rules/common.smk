@@ -623,6 +623,14 @@ def aioc_method_subjects():
     return [s for s in known if s in chosen]  # (in the study's order)
 
 
+def aioc_bilevel_start(wildcards):
+    """The bilevel's start (studies.adaptive_ioc.bilevel.start): with adaptive_ioc, the adaptive
+    IOC's final prediction of the same participant and start (its weights are the bilevel's start)."""
+    if aioc_config()["bilevel"]["start"] != "adaptive_ioc":
+        return {}
+    return {"ioc_result": f"{AIOC_RESULTS}/{wildcards.subject}/ioc_{wildcards.init}_solution.parquet"}
+
+
 def aioc_methods_files():
     """table_methods' inputs: per participant and start the adaptive-reference IOC's and the
     gradient bilevel's final prediction, and for the cohort the GA's (its own random start: init
