@@ -145,6 +145,8 @@ rule adaptive_ioc:
         rules.adaptive_ioc_report.output if study_enabled("adaptive_ioc") else [],
         # the methods table (gradient bilevel beside the adaptive IOC and the GA; rules below)
         [f"{AIOC_RESULTS}/table_methods.{ext}" for ext in ("csv", "md")] if study_enabled("adaptive_ioc") else [],
+        [f"{AIOC_RESULTS}/{f}" for f in ("table_weight_intervals.csv", "table_weight_intervals.md",
+                                         "fig_weight_intervals.png")] if study_enabled("adaptive_ioc") else [],
         # weights predicted from anthropometry, leave-one-out (rules at the end of this file)
         [f"{AIOC_RESULTS}/table_anthropometry.{ext}" for ext in ("csv", "md")] if study_enabled("adaptive_ioc") else [],
 
@@ -154,6 +156,7 @@ rule adaptive_ioc:
 rule adaptive_ioc_bilevel:
     input:
         unpack(aioc_inputs),
+        unpack(aioc_bilevel_start),
         reference=f"{AIOC_RESULTS}/{{subject}}/reference.parquet",
     output:
         log=f"{AIOC_RESULTS}/{{subject}}/bilevel_{{init}}.parquet",
@@ -183,6 +186,10 @@ rule adaptive_ioc_methods:
     output:
         csv=aioc_report(f"{AIOC_RESULTS}/table_methods.csv"),
         md=f"{AIOC_RESULTS}/table_methods.md",
+        # the bilevel's weights with their Laplace (and bootstrap) intervals
+        intervals_csv=aioc_report(f"{AIOC_RESULTS}/table_weight_intervals.csv"),
+        intervals_md=f"{AIOC_RESULTS}/table_weight_intervals.md",
+        intervals_figure=aioc_report(f"{AIOC_RESULTS}/fig_weight_intervals.png"),
     params:
         files=aioc_methods_files(),
         true_weights=aioc_methods_true_weights(),

@@ -56,6 +56,14 @@ def test_one_job_per_participant_and_method(small_workflow: Workflow) -> None:
     jobs_all = small_workflow.scheduled("adaptive_ioc", "--configfile", "config/small_all.yaml")
     assert sorted((w["subject"], w["init"]) for r, w in jobs_all if r == "adaptive_ioc_bilevel") == [
         ("p01", "ones"), ("subject01", "ones"), ("synthetic", "mixed")]
+    # or on the participants listed (here only the cohort's p01), and a name not in the study is refused
+    (small_workflow.root / "config/small_list.yaml").write_text(SMALL + "    bilevel: {participants: [p01]}\n")
+    jobs_list = small_workflow.scheduled("adaptive_ioc", "--configfile", "config/small_list.yaml")
+    assert [(w["subject"], w["init"]) for r, w in jobs_list if r == "adaptive_ioc_bilevel"] == [("p01", "ones")]
+    (small_workflow.root / "config/small_bad.yaml").write_text(SMALL + "    bilevel: {participants: [p01, p99]}\n")
+    bad = small_workflow.snakemake("-n", "adaptive_ioc", "--configfile", "config/small_bad.yaml", check=False)
+    assert bad.returncode != 0
+    assert "studies.adaptive_ioc.bilevel.participants" in bad.stdout + bad.stderr and "p99" in bad.stdout + bad.stderr
     # weights from anthropometry: one leave-one-out job per cohort participant, then one table
     assert [w["subject"] for w in by_rule["adaptive_ioc_anthropometry"]] == ["p01"]
     assert len(by_rule["adaptive_ioc_anthropometry_table"]) == 1

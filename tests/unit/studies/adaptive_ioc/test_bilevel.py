@@ -159,3 +159,18 @@ def test_laplace_covariance_matches_a_bootstrap(synthetic) -> None:
     # and the interval covers the truth (it is about 2 sd wide each side)
     lo, hi = fit.interval(0.95)
     assert np.all((lo < TRUTH) & (TRUTH < hi)), (lo, hi)
+    # the same at the stated noise (the form the rule reports as weight_identifiability, the one that
+    # holds on noise-free references): the Laplace SD at NOISE against a parametric bootstrap over NOISE
+    from gaitflow.studies.adaptive_ioc.intervals import interval_table
+
+    at_noise = laplace_covariance(res.weights, {s: fitted[s] - noisy[s] for s in fitted}, res.jacobian, noise=NOISE)
+    assert at_noise.sd == pytest.approx(fit.sd, rel=0.5)  # the residuals' SD is the noise's (above)
+    pboot, _ = bootstrap_weights(ioc, noisy, at_noise, res.solution, res.jacobian, 50, seed=3, iterations=2,
+                                 noise=NOISE)
+    ratio = pboot.std(axis=0, ddof=1) / at_noise.sd
+    assert np.all((ratio > 1 / 1.5) & (ratio < 1.5)), (ratio, at_noise.sd)
+    # the torso weight w1 is the flat direction here: its interval several times the others'
+    assert at_noise.sd[0] > 3 * at_noise.sd[1:].max(), at_noise.sd
+    meta = {"weights": res.weights.tolist(), "weight_identifiability": at_noise.as_dict(0.95)}
+    table = interval_table([{"subject": "synthetic", "init": "truth", "metadata": meta, "true_weights": TRUTH}])
+    assert table["relative_half_width"].idxmax() == 0  # w1's row

@@ -59,8 +59,8 @@ from gaitflow.ocp.transcription import Solution
 from gaitflow.studies.adaptive_ioc.references import reference_signals
 from gaitflow.studies.adaptive_ioc.walking import GRAVITY, SIGNALS, TERMS, WalkingIOC
 
-__all__ = ["METHODS", "BilevelResult", "WalkingSignals", "WeightCovariance", "bootstrap_weights", "gradient_bilevel",
-           "laplace_covariance", "methods_table", "reference_vector", "run_bilevel"]
+__all__ = ["METHODS", "BilevelResult", "WalkingSignals", "WeightCovariance", "bootstrap_summary", "bootstrap_weights",
+           "gradient_bilevel", "laplace_covariance", "methods_table", "reference_vector", "run_bilevel", "signal_noise"]
 
 #: gait_signals' columns per signal: the right side's coordinate (or foot) first, then the left's
 _JOINTS = {"hip": "hip_flexion", "knee": "knee_angle", "ankle": "ankle_angle"}
@@ -333,7 +333,8 @@ class WeightCovariance:
 
 
 def laplace_covariance(weights: Sequence[float], residual: Mapping[str, np.ndarray],
-                       jacobian: Mapping[str, np.ndarray]) -> WeightCovariance:
+                       jacobian: Mapping[str, np.ndarray],
+                       noise: Mapping[str, float] | None = None) -> WeightCovariance:
     """Gauss-Newton (Laplace) covariance of weights identified from signals with independent
     Gaussian noise of one variance per signal s (units differ: rad, body weights):
 
@@ -344,7 +345,13 @@ def laplace_covariance(weights: Sequence[float], residual: Mapping[str, np.ndarr
     variance with the least-squares degrees-of-freedom correction N / (N - K). The covariance is
     the curvature of the weighted least-squares fit at its minimum (the weights' box and the
     GA fitness's own weighting of the signals are not in it); a weight whose column of J is small
-    against the noise gets a large variance: the data do not identify it."""
+    against the noise gets a large variance: the data do not identify it.
+
+    ``noise`` (per signal s its standard deviation, the signal's units) replaces the estimated
+    sigma_s by a stated reference noise: Cov = (sum_s J_s^T J_s / noise_s^2)^-1, how well the
+    weights would be identified from a reference measured with that noise. On a SYNTHETIC
+    (noise-free) reference the residuals vanish at the fit and the estimated sigma_s with them, so
+    only this form says which weights the gait identifies."""
     w = np.asarray(weights, dtype=float)
     k = w.size
     n_total = sum(int(np.asarray(r).size) for r in residual.values())
@@ -354,22 +361,27 @@ def laplace_covariance(weights: Sequence[float], residual: Mapping[str, np.ndarr
     for s, r in residual.items():
         r = np.asarray(r, dtype=float)
         j = np.asarray(jacobian[s], dtype=float)
-        sigma2[s] = float(np.sum(r ** 2) / r.size * n_total / (n_total - k))
+        if noise is not None:
+            sigma2[s] = float(noise[s]) ** 2
+        else:
+            sigma2[s] = float(np.sum(r ** 2) / r.size * n_total / (n_total - k))
         info += j.T @ j / max(sigma2[s], 1e-300)
     return WeightCovariance(w, np.linalg.pinv(info, rcond=1e-12, hermitian=True), sigma2, info)
 
 
 def bootstrap_weights(ioc: WalkingIOC, reference: Mapping[str, np.ndarray], fit: WeightCovariance,
                       solution: Solution, jacobian: Mapping[str, np.ndarray], n_resamples: int = 50, *,
-                      seed: int = 0, iterations: int = 3, lower: float = 0.0,
-                      upper: float = 4.0) -> tuple[np.ndarray, int]:
+                      seed: int = 0, iterations: int = 3, lower: float = 0.0, upper: float = 4.0,
+                      noise: Mapping[str, float] | None = None) -> tuple[np.ndarray, int]:
     """Residual bootstrap of the identified weights ``fit.weights`` (prediction ``solution``):
     per resample the reference is the prediction's signals plus the residuals drawn with
     replacement within each signal (centred, inflated by sqrt(n_s / (n_s - K / 5))), and the weights
     are identified again by ``iterations`` chord Gauss-Newton steps of the same weighted least
     squares (the Jacobian ``jacobian`` at the solution, weights 1/sigma_s^2 of ``fit``) with real
-    inner solves warm-started from ``solution``. Returns the (n_resamples, K) weights and the
-    number of inner solves."""
+    inner solves warm-started from ``solution``. With ``noise`` (per signal its SD) the resample
+    is the prediction's signals plus Gaussian noise of that SD instead (a parametric bootstrap
+    over reference noise; ``fit`` then the Laplace covariance at the same noise). Returns the
+    (n_resamples, K) weights and the number of inner solves."""
     rng = np.random.default_rng(seed)
     signals = WalkingSignals(ioc)
     base = signals.values(solution)
@@ -381,6 +393,9 @@ def bootstrap_weights(ioc: WalkingIOC, reference: Mapping[str, np.ndarray], fit:
     for b in range(n_resamples):
         ref_b = {}
         for s, r in res.items():
+            if noise is not None:
+                ref_b[s] = base[s] + float(noise[s]) * rng.standard_normal(r.size)
+                continue
             c = r - r.mean()
             infl = np.sqrt(r.size / max(r.size - k / len(res), 1.0))
             ref_b[s] = base[s] + infl * rng.choice(c, size=r.size, replace=True)
@@ -398,15 +413,34 @@ def bootstrap_weights(ioc: WalkingIOC, reference: Mapping[str, np.ndarray], fit:
     return out, solves
 
 
+def signal_noise(noise: Mapping[str, float]) -> dict[str, float]:
+    """Per compared signal its reference noise SD from the config's ``bilevel.noise``
+    (``angle_rad`` for hip, knee, ankle in rad; ``grf_bw`` for GRF x, y in body weights)."""
+    return {s: float(noise["grf_bw"] if s.startswith("grf") else noise["angle_rad"]) for s in SIGNALS}
+
+
+def bootstrap_summary(draws: np.ndarray, level: float = 0.95) -> dict[str, Any]:
+    """The bootstrap's weights ``draws`` (n, K): mean, SD (ddof 1) and the percentile interval at
+    ``level`` (the draws are clipped at the weights' box, so this interval is too)."""
+    draws = np.asarray(draws, dtype=float)
+    q = 100 * np.array([0.5 - level / 2, 0.5 + level / 2])
+    lo, hi = np.percentile(draws, q, axis=0)
+    return {"resamples": int(draws.shape[0]), "level": level, "mean": draws.mean(axis=0).tolist(),
+            "weight_sd": draws.std(axis=0, ddof=1).tolist(), "lower": lo.tolist(), "upper": hi.tolist(),
+            "draws": draws.tolist()}
+
+
 # ---- the study's jobs: rule adaptive_ioc_bilevel and the methods table ----------------------------
 
 def run_bilevel(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], settings: Mapping[str, Any],
                 initial_weights: Sequence[float], true_weights: Sequence[float] | None = None,
-                progress: Callable[[dict[str, Any]], None] | None = None):
+                progress: Callable[[dict[str, Any]], None] | None = None, start: Mapping[str, Any] | None = None):
     """The gradient bilevel IOC of one participant and initialisation (``settings["bilevel"]``:
     lower, upper, max_iterations, xtol, ftol): iteration log + final prediction, as
     :func:`gaitflow.studies.adaptive_ioc.stages.run_ioc` (``dc_solves`` counts every inner solve,
-    the preparation's first prediction included; ``sensitivity_solves`` the KKT solves)."""
+    the preparation's first prediction included; ``sensitivity_solves`` the KKT solves). ``start``
+    ({method, weights, solves}): the run starts from another method's result (``initial_weights``
+    are its weights), whose ``solves`` are added to ``dc_solves``."""
     from gaitflow.stages import stage_metadata
     from gaitflow.studies.adaptive_ioc.stages import STAGE, _log_and_solution, _solution_metadata, prepare_ioc
 
@@ -420,17 +454,36 @@ def run_bilevel(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any]
                               xtol=float(cfg["xtol"]), ftol=float(cfg["ftol"]), true_weights=true_weights,
                               inner_guess=prep.guess if cfg["inner_start"] == "reference" else None,
                               warm_step=float(cfg["warm_step"]), progress=progress)
-    # part 3: the Laplace covariance of the identified weights from the final solution's sensitivities
-    uncertainty = None
+    # part 3: the Laplace covariance of the identified weights from the final solution's sensitivities:
+    # from the fit's residuals (weight_uncertainty) and at the stated reference noise
+    # (weight_identifiability), with the parametric bootstrap over that noise when asked for
+    uncertainty = identifiability = boot = None
+    level = float(cfg["interval_level"])
     if result.jacobian is not None:
         fit_sig = WalkingSignals(ioc).values(result.solution)
-        uncertainty = laplace_covariance(result.weights, {s: fit_sig[s] - ref[s] for s in fit_sig},
-                                         result.jacobian).as_dict(float(cfg["interval_level"]))
+        residual = {s: fit_sig[s] - ref[s] for s in fit_sig}
+        uncertainty = laplace_covariance(result.weights, residual, result.jacobian).as_dict(level)
+        noise = signal_noise(cfg["noise"])
+        at_noise = laplace_covariance(result.weights, residual, result.jacobian, noise=noise)
+        identifiability = {**at_noise.as_dict(level), "noise": noise}
+        n_boot = int(cfg["bootstrap"]["resamples"])
+        if n_boot > 0:
+            t0 = time.perf_counter()
+            draws, solves = bootstrap_weights(ioc, ref, at_noise, result.solution, result.jacobian, n_boot,
+                                              seed=int(cfg["bootstrap"]["seed"]),
+                                              iterations=int(cfg["bootstrap"]["iterations"]),
+                                              lower=float(cfg["lower"]), upper=float(cfg["upper"]), noise=noise)
+            boot = bootstrap_summary(draws, level)
+            boot.update(inner_solves=solves, wall_s=time.perf_counter() - t0, noise=noise,
+                        iterations=int(cfg["bootstrap"]["iterations"]), seed=int(cfg["bootstrap"]["seed"]))
     meta = stage_metadata(
-        STAGE, settings, step="bilevel", weight_uncertainty=uncertainty, kind=kind, synthetic=prep.synthetic,
+        STAGE, settings, step="bilevel", weight_uncertainty=uncertainty, weight_identifiability=identifiability,
+        weight_bootstrap=boot, kind=kind, synthetic=prep.synthetic,
         initial_weights=[float(v) for v in initial_weights], bilevel_status=result.status,
         true_weights=None if true_weights is None else [float(v) for v in true_weights],
-        preprocessing=prep.preprocessing, dc_solves=result.inner_solves + prep.solves,
+        preprocessing=prep.preprocessing,
+        dc_solves=result.inner_solves + prep.solves + (int(start["solves"]) if start else 0),
+        start=dict(start) if start else {"method": "initial"},
         sensitivity_solves=result.sensitivity_solves, bilevel_wall_s=result.wall_time_s, setup_s=prep.setup_s,
         branch_switches=int((result.log["status"] == "branch_switch").sum()),
         fd_jacobians=int(result.log["fd_jacobian"].sum()), task=prep.task,
