@@ -99,7 +99,8 @@ def test_methods_table_by_hand() -> None:
     rows = [{"subject": "synthetic", "init": "mixed", "method": "adaptive_ioc",
              "metadata": meta([0.5, 0.5, 0.5, 0.6], 60), "true_weights": [0.5] * 4},
             {"subject": "synthetic", "init": "mixed", "method": "gradient_bilevel",
-             "metadata": meta([0.5, 0.5, 0.5, 0.5], 20, 12), "true_weights": [0.5] * 4},
+             "metadata": {**meta([0.5, 0.5, 0.5, 0.5], 20, 12),
+                          "weight_bootstrap": {"inner_solves": 150, "wall_s": 0.5}}, "true_weights": [0.5] * 4},
             {"subject": "m", "init": "ones", "method": "gradient_bilevel", "metadata": meta([1, 1, 1, 1], 10, 5),
              "true_weights": None}]
     t = methods_table(rows)
@@ -107,6 +108,8 @@ def test_methods_table_by_hand() -> None:
     assert t["weight_error"].iloc[1] == 0.0 and np.isnan(t["weight_error"].iloc[2])
     assert t["solves_vs_adaptive_ioc"].tolist()[:2] == [1.0, 3.0] and np.isnan(t["solves_vs_adaptive_ioc"].iloc[2])
     assert t["sensitivity_solves"].tolist() == [0, 12, 5]
+    # the bootstrap of the intervals is not the identification's cost: its time and solves apart
+    assert t["wall_s"].tolist() == [2.0, 1.5, 2.0] and t["bootstrap_solves"].tolist() == [0, 150, 0]
 
 
 def test_laplace_covariance_by_hand() -> None:

@@ -512,18 +512,25 @@ def methods_table(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
     |w - w_true| / |w_true| (where the true weights are known: SYNTHETIC participants), the sum of
     RMSEs of the final prediction, inner (direct-collocation) solves, sensitivity solves and wall
     time; for the gradient bilevel the weights' Laplace SD and interval (``w<k>_sd``, ``w<k>_lo``,
-    ``w<k>_hi``: :func:`laplace_covariance`, level ``bilevel.interval_level``). ``rows``: {subject,
+    ``w<k>_hi``: :func:`laplace_covariance`, level ``bilevel.interval_level``); ``wall_s`` without
+    the bootstrap of the intervals, whose solves and time are ``bootstrap_solves``,
+    ``bootstrap_wall_s`` (0 where not run). ``rows``: {subject,
     init, method, metadata (of the solution file), true_weights}."""
     out = []
     for r in rows:
         meta, truth = r["metadata"], r.get("true_weights")
+        boot = meta.get("weight_bootstrap") or {}
         w = np.asarray(meta["weights"], dtype=float)
         err = float(np.linalg.norm(w - truth) / np.linalg.norm(truth)) if truth is not None else float("nan")
         out.append({"subject": r["subject"], "init": r["init"], "method": r["method"],
                     "synthetic": bool(meta.get("synthetic", True)),
                     **{f"w{i + 1}": float(v) for i, v in enumerate(w)}, **_intervals(meta, w.size), "weight_error": err,
                     "rmse_sum": float(meta["errors"]["rmse_sum"]), "inner_solves": int(meta["dc_solves"]),
-                    "sensitivity_solves": int(meta.get("sensitivity_solves", 0)), "wall_s": float(meta["wall_s"])})
+                    "sensitivity_solves": int(meta.get("sensitivity_solves", 0)),
+                    # the identification's own time: the bootstrap of its intervals (when run) apart
+                    "wall_s": float(meta["wall_s"]) - float(boot.get("wall_s", 0.0)),
+                    "bootstrap_solves": int(boot.get("inner_solves", 0)),
+                    "bootstrap_wall_s": float(boot.get("wall_s", 0.0))})
     table = pd.DataFrame(out)
     # the issue's goal, per participant and start: the bilevel's solves relative to the adaptive IOC's
     ratio = []
