@@ -111,3 +111,13 @@ def test_bootstrap_summary_by_hand() -> None:
     assert t["source"].tolist() == ["bootstrap_noise"] * 2
     assert t["lower"].tolist() == pytest.approx([1.975, 3.95])
     assert t["covers_truth"].tolist() == [True, True]
+
+
+def test_the_figure_wraps_participants_four_per_row() -> None:
+    jac, residual = _participant(flat=None)
+    rows = [{"subject": f"p{i:02d}", "init": "ones", "metadata": _metadata(jac, residual), "true_weights": None}
+            for i in range(1, 6)]
+    fig = plot_intervals(interval_table(rows))
+    shown = [ax for ax in fig.axes if ax.get_visible()]
+    assert len(fig.axes) == 16 and len(shown) == 10  # 2 rows of 4 columns, each a weights over a width axes
+    assert [ax.get_title() for ax in shown if ax.get_title()] == [f"p{i:02d} / ones (converged)" for i in range(1, 6)]

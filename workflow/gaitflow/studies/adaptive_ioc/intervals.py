@@ -34,6 +34,8 @@ SOURCES = {"laplace_residual": "weight_uncertainty", "laplace_noise": "weight_id
            "bootstrap_noise": "weight_bootstrap"}
 #: identified: the interval's half width at most this fraction of the weight
 IDENTIFIED_HALF_WIDTH = 0.5
+#: participants (and starts) per row of the figure
+COLUMNS = 4
 
 
 def interval_table(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
@@ -70,8 +72,9 @@ def interval_table(rows: Sequence[Mapping[str, Any]]) -> pd.DataFrame:
 def plot_intervals(table: pd.DataFrame):
     """The figure: per participant and start (columns) the identified weights with each source's
     interval (top; the true weights as black crosses where known) and the intervals' half width
-    relative to the weight (bottom, log scale; the dashed line: IDENTIFIED_HALF_WIDTH). Returns the
-    matplotlib Figure (the error bars are ``ax.containers`` of the top axes, in SOURCES order)."""
+    relative to the weight (bottom, log scale; the dashed line: IDENTIFIED_HALF_WIDTH), COLUMNS per
+    row. Returns the matplotlib Figure (``fig.axes[0]`` the first participant's weights, its error
+    bars ``ax.containers`` in SOURCES order)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -79,11 +82,17 @@ def plot_intervals(table: pd.DataFrame):
 
     groups = list(table.groupby(["subject", "init"], sort=False)) if len(table) else []
     n = max(len(groups), 1)
-    fig, axes = plt.subplots(2, n, figsize=(3.6 * n + 1, 6), squeeze=False, sharex=True)
+    ncols = min(n, COLUMNS)
+    nrows = -(-n // ncols)  # each row of participants: a weights axes over a relative-width axes
+    fig, axes = plt.subplots(2 * nrows, ncols, figsize=(3.6 * ncols + 1, 5.5 * nrows), squeeze=False)
+    for ax in axes.ravel():  # (shown again where a participant is drawn)
+        ax.set_visible(False)
     colours = {"laplace_residual": "tab:blue", "laplace_noise": "tab:orange", "bootstrap_noise": "tab:green"}
     offsets = {"laplace_residual": -0.2, "laplace_noise": 0.0, "bootstrap_noise": 0.2}
     for c, ((subject, init), g) in enumerate(groups):
-        top, bottom = axes[0, c], axes[1, c]
+        top, bottom = axes[2 * (c // ncols), c % ncols], axes[2 * (c // ncols) + 1, c % ncols]
+        top.set_visible(True)
+        bottom.set_visible(True)
         names = sorted(g["weight"].unique(), key=lambda s: int(s[1:]))
         x = {name: i for i, name in enumerate(names)}
         for source in SOURCES:
@@ -102,9 +111,11 @@ def plot_intervals(table: pd.DataFrame):
         top.set_title(f"{subject} / {init} ({g['status'].iloc[0]})", fontsize=9)
         bottom.axhline(IDENTIFIED_HALF_WIDTH, color="k", ls="--", lw=0.8)
         bottom.set_xticks(range(len(names)), names)
-        if c == 0:
+        top.set_xticks(range(len(names)), names)
+        if c % ncols == 0:
             top.set_ylabel(f"weight, {100 * g['level'].iloc[0]:g} % interval")
             bottom.set_ylabel("half width / weight")
+        if c == 0:
             top.legend(fontsize=6)
     fig.suptitle("Gradient bilevel IOC: identified weights and their intervals", fontsize=10)
     fig.tight_layout()
