@@ -99,7 +99,8 @@ def test_methods_table_by_hand() -> None:
     rows = [{"subject": "synthetic", "init": "mixed", "method": "adaptive_ioc",
              "metadata": meta([0.5, 0.5, 0.5, 0.6], 60), "true_weights": [0.5] * 4},
             {"subject": "synthetic", "init": "mixed", "method": "gradient_bilevel",
-             "metadata": meta([0.5, 0.5, 0.5, 0.5], 20, 12), "true_weights": [0.5] * 4},
+             "metadata": {**meta([0.5, 0.5, 0.5, 0.5], 20, 12),
+                          "weight_bootstrap": {"inner_solves": 150, "wall_s": 0.5}}, "true_weights": [0.5] * 4},
             {"subject": "m", "init": "ones", "method": "gradient_bilevel", "metadata": meta([1, 1, 1, 1], 10, 5),
              "true_weights": None}]
     t = methods_table(rows)
@@ -107,6 +108,8 @@ def test_methods_table_by_hand() -> None:
     assert t["weight_error"].iloc[1] == 0.0 and np.isnan(t["weight_error"].iloc[2])
     assert t["solves_vs_adaptive_ioc"].tolist()[:2] == [1.0, 3.0] and np.isnan(t["solves_vs_adaptive_ioc"].iloc[2])
     assert t["sensitivity_solves"].tolist() == [0, 12, 5]
+    # the bootstrap of the intervals is not the identification's cost: its time and solves apart
+    assert t["wall_s"].tolist() == [2.0, 1.5, 2.0] and t["bootstrap_solves"].tolist() == [0, 150, 0]
 
 
 def test_laplace_covariance_by_hand() -> None:
@@ -159,3 +162,18 @@ def test_laplace_covariance_matches_a_bootstrap(synthetic) -> None:
     # and the interval covers the truth (it is about 2 sd wide each side)
     lo, hi = fit.interval(0.95)
     assert np.all((lo < TRUTH) & (TRUTH < hi)), (lo, hi)
+    # the same at the stated noise (the form the rule reports as weight_identifiability, the one that
+    # holds on noise-free references): the Laplace SD at NOISE against a parametric bootstrap over NOISE
+    from gaitflow.studies.adaptive_ioc.intervals import interval_table
+
+    at_noise = laplace_covariance(res.weights, {s: fitted[s] - noisy[s] for s in fitted}, res.jacobian, noise=NOISE)
+    assert at_noise.sd == pytest.approx(fit.sd, rel=0.5)  # the residuals' SD is the noise's (above)
+    pboot, _ = bootstrap_weights(ioc, noisy, at_noise, res.solution, res.jacobian, 50, seed=3, iterations=2,
+                                 noise=NOISE)
+    ratio = pboot.std(axis=0, ddof=1) / at_noise.sd
+    assert np.all((ratio > 1 / 1.5) & (ratio < 1.5)), (ratio, at_noise.sd)
+    # the torso weight w1 is the flat direction here: its interval several times the others'
+    assert at_noise.sd[0] > 3 * at_noise.sd[1:].max(), at_noise.sd
+    meta = {"weights": res.weights.tolist(), "weight_identifiability": at_noise.as_dict(0.95)}
+    table = interval_table([{"subject": "synthetic", "init": "truth", "metadata": meta, "true_weights": TRUTH}])
+    assert table["relative_half_width"].idxmax() == 0  # w1's row
