@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gaitflow.ioc.adaptive import InnerResult
-from gaitflow.ioc.genetic import Evaluation, gait_fitness, run_genetic
+from gaitflow.ioc.genetic import Evaluation, WarmStartArchive, gait_fitness, run_genetic
 
 TRUE = np.array([0.5, 1.0, 1.5, 2.0])
 
@@ -45,24 +45,82 @@ def test_ga_improves_over_the_generations(seed: int) -> None:
 def test_gait_fitness_retries_counts_and_records_failures() -> None:
     seen = []
 
-    def predict(w: np.ndarray, warm: bool) -> InnerResult:
+    def predict(w: np.ndarray, start: object, warm: bool) -> InnerResult:
         seen.append(warm)
         # w1 <= 2: fine; 2 < w1 <= 3: the warm attempt fails, the cold retry works; w1 > 3: both fail
         ok = True if w[0] <= 2.0 else (not warm) if w[0] <= 3.0 else False
         return InnerResult(w, np.zeros(4), ok, "Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded", 10, 0.1, 1.0)
 
-    fitness = gait_fitness(predict, lambda sol: {"rmse_sum": float(sol[0])}, failed_fitness=1e3)
-    good = fitness(np.array([1.0, 0, 0, 0]))
-    assert (good.fitness, good.solves, good.status) == (1.0, 1, "Solve_Succeeded")
-    retried = fitness(np.array([2.5, 0, 0, 0]))
-    assert retried.fitness == 2.5 and retried.solves == 2
-    failed = fitness(np.array([3.5, 0, 0, 0]))
-    assert failed.fitness == 1e3 and failed.solves == 2 and failed.status == "Maximum_Iterations_Exceeded"
-    assert seen == [True, True, False, True, False]
-    res = run_genetic(fitness, population=10, generations=2, seed=0)
-    assert res.solves == int(sum(1 + (w > 2.0) for w in res.log["w1"]))
-    assert res.solves == res.log["solves"].iloc[-1]
-    assert (res.log.loc[res.log["w1"] > 3.0, "fitness"] == 1e3).all()
+    for mode in ("base", "nearest"):
+        seen.clear()
+        archive = WarmStartArchive(np.ones(4), "base")
+        fitness = gait_fitness(predict, lambda sol: {"rmse_sum": float(sol[0])}, archive, warm_start=mode,
+                               failed_fitness=1e3)
+        good = fitness(np.array([1.0, 0, 0, 0]))
+        assert (good.fitness, good.solves, good.status) == (1.0, 1, "Solve_Succeeded")
+        retried = fitness(np.array([2.5, 0, 0, 0]))
+        assert retried.fitness == 2.5 and retried.solves == 2 and retried.extra["start"] == -1
+        failed = fitness(np.array([3.5, 0, 0, 0]))
+        assert failed.fitness == 1e3 and failed.solves == 2 and failed.status == "Maximum_Iterations_Exceeded"
+        assert seen == [True, True, False, True, False]
+        # only the nearest mode archives the good solutions (base + the two that succeeded)
+        assert len(archive) == (3 if mode == "nearest" else 1)
+        res = run_genetic(fitness, population=10, generations=2, seed=0)
+        assert res.solves == int(sum(1 + (w > 2.0) for w in res.log["w1"]))
+        assert res.solves == res.log["solves"].iloc[-1]
+        assert (res.log.loc[res.log["w1"] > 3.0, "fitness"] == 1e3).all()
+    with pytest.raises(ValueError, match="warm_start"):
+        gait_fitness(predict, lambda sol: {}, WarmStartArchive(np.ones(4), None), warm_start="latest")
+
+
+def test_archive_gives_the_nearest_weights_solution() -> None:
+    """Euclidean nearest by hand: from [1, 1, 1, 1] (base), [3, 0, 0, 0] and [0, 2, 2, 2], the
+    point [2.6, 0.2, 0, 0] is 0.447 from the second (2.42 from the base), [0.5, 1.5, 1.5, 1.5]
+    0.866 from the base and 0.866 from the third (a tie: the earlier, the base), and
+    [0.1, 2, 2, 2.1] 0.141 from the third."""
+    archive = WarmStartArchive(np.ones(4), "base")
+    archive.add(np.array([3.0, 0, 0, 0]), "a")
+    archive.add(np.array([0.0, 2, 2, 2]), "b")
+    k, d, sol = archive.nearest(np.array([2.6, 0.2, 0, 0]))
+    assert (k, sol) == (1, "a") and d == pytest.approx(np.sqrt(0.4 ** 2 + 0.2 ** 2), abs=1e-12)
+    k, d, sol = archive.nearest(np.array([0.5, 1.5, 1.5, 1.5]))
+    assert (k, sol) == (0, "base") and d == pytest.approx(1.0, abs=1e-12)
+    k, d, sol = archive.nearest(np.array([0.1, 2, 2, 2.1]))
+    assert (k, sol) == (2, "b") and d == pytest.approx(np.sqrt(0.02), abs=1e-12)
+
+
+def test_nearest_warm_start_uses_the_closest_evaluated_solution() -> None:
+    """Each solve starts from the good solution at the nearest weights among the base and every
+    earlier evaluation (the solution here is its own weights, so the start is checkable), a
+    failed one is never a start, and ``base`` mode always starts from the base."""
+    starts: list[np.ndarray] = []
+
+    def predict(w: np.ndarray, start: np.ndarray, warm: bool) -> InnerResult:
+        if warm:
+            starts.append(np.asarray(start, dtype=float))
+        ok = w[0] < 3.85  # [3.9, 0, 0, 0] fails (warm and cold)
+        return InnerResult(w.copy(), np.zeros(4), ok, "Solve_Succeeded" if ok else "Infeasible_Problem_Detected",
+                           5, 0.1, 1.0)
+
+    points = np.array([[3.0, 0, 0, 0], [3.9, 0, 0, 0], [3.8, 0, 0, 0], [0.2, 2, 2, 2], [0.3, 2, 2, 2.1]])
+    for mode in ("nearest", "base"):
+        starts.clear()
+        archive = WarmStartArchive(np.ones(4), np.ones(4))
+        fitness = gait_fitness(predict, lambda sol: {"rmse_sum": float(sol.sum())}, archive, warm_start=mode)
+        extras = [fitness(w).extra for w in points]
+        expected = ([np.ones(4), points[0], points[0], np.ones(4), points[3]] if mode == "nearest"
+                    else [np.ones(4)] * 5)
+        for got, want in zip(starts, expected, strict=True):
+            np.testing.assert_array_equal(got, want)
+        # the start's archive entry and distance are logged: the failed [3.9, 0, 0, 0] shows its cold retry
+        # (-1) and is not archived, so [3.8, 0, 0, 0] starts from entry 1 ([3, 0, 0, 0], 0.8 away), and
+        # [0.3, 2, 2, 2.1] from entry 3 ([0.2, 2, 2, 2], 0.141 away)
+        if mode == "nearest":
+            assert [e["start"] for e in extras] == [0, -1, 1, 0, 3]
+            assert extras[2]["start_distance"] == pytest.approx(0.8, abs=1e-12)
+            assert extras[4]["start_distance"] == pytest.approx(np.sqrt(0.02), abs=1e-12)
+        else:
+            assert [e["start"] for e in extras] == [0, -1, 0, 0, 0]
 
 
 def test_ga_says_why_it_stopped() -> None:

@@ -2,11 +2,14 @@
 ``n_weights`` weights, sampled uniformly in [lower, upper] ([0, 4]); population 40 by default.
 
 The fitness of a weight vector is the caller's (:func:`run_genetic` takes any ``evaluate``);
-:func:`gait_fitness` makes one from a prediction ``predict(w, warm)`` and an error function with
-``rmse_sum`` (the adaptive_ioc study: the sum of the RMSEs of hip, knee and ankle angles (rad) and
-GRF x, y (body weights) between the predicted gait and the reference). Every inner solve is counted
-(a failed solve is retried once cold, and both count); a weight vector whose solves fail gets the
-fitness ``failed_fitness`` and its status is recorded.
+:func:`gait_fitness` makes one from a prediction ``predict(w, start, warm)`` and an error function
+with ``rmse_sum`` (the adaptive_ioc study: the sum of the RMSEs of hip, knee and ankle angles (rad)
+and GRF x, y (body weights) between the predicted gait and the reference). Each prediction starts
+warm from a :class:`WarmStartArchive`: the good solution at the weights nearest to w among the base
+and every weight vector evaluated so far (``warm_start="nearest"``), or always the base
+(``"base"``). Every inner solve is counted (a failed solve is retried once cold from the base, and
+both count); a weight vector whose solves fail gets the fitness ``failed_fitness`` and its status
+is recorded.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-__all__ = ["Evaluation", "GAResult", "gait_fitness", "run_genetic"]
+__all__ = ["WARM_START_MODES", "Evaluation", "GAResult", "WarmStartArchive", "gait_fitness", "run_genetic"]
 
 log = logging.getLogger("gaitflow.ioc.genetic")
 
@@ -109,23 +112,72 @@ def run_genetic(evaluate: Callable[[np.ndarray], Evaluation], *, n_weights: int 
                     time.perf_counter() - begin, best["solution"], stop)
 
 
-def gait_fitness(predict: Callable[[np.ndarray, bool], Any], errors: Callable[[Any], dict[str, float]],
-                 *, failed_fitness: float = 1e3) -> Callable[[np.ndarray], Evaluation]:
-    """A fitness function from ``predict(w, warm) -> InnerResult`` and ``errors(solution) -> dict``
-    with ``rmse_sum``: warm solve, retried cold once on failure; both solves counted."""
+#: Where a GA evaluation's prediction starts: ``nearest`` (the archive's good solution at the nearest
+#: weights) or ``base`` (the base solution, w = the IOC's initial weights, every time).
+WARM_START_MODES = ("nearest", "base")
+
+
+class WarmStartArchive:
+    """Good inner solutions by their weights, to warm-start the next prediction from the one at the
+    nearest weights (Euclidean distance in weight space; a tie goes to the earlier entry, so the
+    base first). The base (the prediction at the initial weights) is entry 0."""
+
+    def __init__(self, base_weights: np.ndarray, base_solution: Any) -> None:
+        self._weights: list[np.ndarray] = [np.asarray(base_weights, dtype=float).copy()]
+        self._solutions: list[Any] = [base_solution]
+
+    def __len__(self) -> int:
+        return len(self._solutions)
+
+    @property
+    def base(self) -> Any:
+        """The base solution (entry 0)."""
+        return self._solutions[0]
+
+    @property
+    def base_weights(self) -> np.ndarray:
+        return self._weights[0]
+
+    def add(self, weights: np.ndarray, solution: Any) -> None:
+        self._weights.append(np.asarray(weights, dtype=float).copy())
+        self._solutions.append(solution)
+
+    def nearest(self, weights: np.ndarray) -> tuple[int, float, Any]:
+        """(index, distance, solution) of the entry nearest to ``weights``."""
+        d = np.linalg.norm(np.vstack(self._weights) - np.asarray(weights, dtype=float), axis=1)
+        k = int(np.argmin(d))  # the first of equal minima
+        return k, float(d[k]), self._solutions[k]
+
+
+def gait_fitness(predict: Callable[[np.ndarray, Any, bool], Any], errors: Callable[[Any], dict[str, float]],
+                 archive: WarmStartArchive, *, warm_start: str = "nearest",
+                 failed_fitness: float = 1e3) -> Callable[[np.ndarray], Evaluation]:
+    """A fitness function from ``predict(w, start, warm) -> InnerResult`` and ``errors(solution) -> dict``
+    with ``rmse_sum``. The solve starts warm from ``archive``'s nearest good solution (``warm_start``
+    ``nearest``; each good solution is added to it) or from its base (``base``); a failure is retried
+    cold from the base's trajectories; both solves are counted. The log columns ``start`` (the
+    archive entry; 0 = the base) and ``start_distance`` say where each solve started."""
+    if warm_start not in WARM_START_MODES:
+        raise ValueError(f"warm_start must be one of {WARM_START_MODES}, got {warm_start!r}")
 
     def evaluate(weights: np.ndarray) -> Evaluation:
+        if warm_start == "nearest":
+            index, distance, start = archive.nearest(weights)
+        else:
+            index, distance, start = 0, float(np.linalg.norm(weights - archive.base_weights)), archive.base
+        where = {"start": index, "start_distance": distance}
         solves = 1
-        result = predict(weights, True)
+        result = predict(weights, start, True)
         if not result.success:
             solves += 1
-            result = predict(weights, False)
+            result = predict(weights, archive.base, False)
+            where["start"] = -1  # the cold retry from the base's trajectories
         if not result.success:
-            return Evaluation(failed_fitness, solves, result.status, {"iterations": result.iterations})
+            return Evaluation(failed_fitness, solves, result.status, {"iterations": result.iterations, **where})
+        if warm_start == "nearest":
+            archive.add(weights, result.solution)
         err = errors(result.solution)
-        return Evaluation(err["rmse_sum"], solves, result.status, {**err, "iterations": result.iterations},
+        return Evaluation(err["rmse_sum"], solves, result.status, {**err, "iterations": result.iterations, **where},
                           result.solution)
 
     return evaluate
-
-

@@ -359,16 +359,20 @@ def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], set
            on_generation: Callable[[dict[str, Any]], None] | None = None) -> LogAndSolution:
     """The GA baseline of one participant: evaluation log + the best weights' prediction
     (``progress`` per evaluation, ``on_generation`` per generation: :func:`gaitflow.ioc.genetic.run_genetic`)."""
-    from gaitflow.ioc.genetic import gait_fitness, run_genetic
+    from gaitflow.ioc.genetic import WarmStartArchive, gait_fitness, run_genetic
 
     begin = time.perf_counter()
-    prep = prepare_ioc(kind, inputs, subject, settings, settings["ioc"]["initial_weights"], adaptive=False)
+    w0 = settings["ioc"]["initial_weights"]
+    prep = prepare_ioc(kind, inputs, subject, settings, w0, adaptive=False)
     ioc, reference, base = prep.ioc, prep.reference, prep.prediction
     inner = WalkingInner(ioc, reference)
     ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
-    fitness = gait_fitness(lambda w, warm: inner.predict(w, base, warm),
-                           lambda sol: signal_errors(ioc.signals(sol), ref_signals))
     cfg = settings["ga"]
+    # each evaluation starts warm from the good prediction at the nearest weights evaluated so far
+    # (config ga.warm_start: nearest) or from the prediction at w0 every time (base)
+    warm_start = str(cfg.get("warm_start", "nearest"))
+    fitness = gait_fitness(inner.predict, lambda sol: signal_errors(ioc.signals(sol), ref_signals),
+                           WarmStartArchive(np.asarray(w0, dtype=float), base), warm_start=warm_start)
     result = run_genetic(fitness, population=int(cfg["population"]), generations=cfg["generations"],
                          lower=float(cfg["lower"]), upper=float(cfg["upper"]), seed=int(cfg["seed"]),
                          ftol=float(cfg["ftol"]), period=int(cfg["period"]),
@@ -379,8 +383,8 @@ def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], set
         STAGE, settings, step="ga", kind=kind, synthetic=prep.synthetic, preprocessing=prep.preprocessing,
         dc_solves=result.solves + prep.solves, ga_wall_s=result.wall_time_s, generations=result.generations,
         ga_stop=result.stop, measured_source=measured_source(settings) if kind == "measured" else None,
-        setup_s=prep.setup_s, task=prep.task, **_solution_metadata(ioc, best, reference, result.weights),
-        fitness=result.fitness)
+        warm_start=warm_start, setup_s=prep.setup_s, task=prep.task,
+        **_solution_metadata(ioc, best, reference, result.weights), fitness=result.fitness)
     meta["wall_s"] = time.perf_counter() - begin
     meta["solves_per_s"] = meta["dc_solves"] / meta["wall_s"]
     return _log_and_solution(result.log, ioc, best, meta)
