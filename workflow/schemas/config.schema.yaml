@@ -611,6 +611,10 @@ properties:
               lower: {type: number, minimum: 0, default: 0.0}
               upper: {type: number, exclusiveMinimum: 0, default: 4.0}
               seed: {type: integer, default: 0}
+              warm_start:
+                enum: [nearest, base]
+                default: nearest
+                description: "where each evaluation's prediction starts warm: the good solution at the nearest weights evaluated so far (nearest), or the prediction at the IOC's initial weights every time (base)"
           bilevel:
             type: object
             additionalProperties: false
