@@ -24,8 +24,12 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # as the rule scripts
     os.environ.setdefault(_var, "1")
@@ -231,9 +235,24 @@ def write_comparison(records: list[dict], measured: list[str], out_dir: str, lab
         rows = rows[rows["table"] == "Table IV"].copy()
         names = ", ".join(d.name for d in runs)
         rows["gait"] = f"SYNTHETIC cohort reference ({names}; predicted with the paper's weights)"
-        table = pd.concat([table, rows], ignore_index=True)
+        table = pd.concat([table, rows, solve_ratio(rows)], ignore_index=True)
     header = f"Run: {label}" + (f"; cohort rows: {cohort_label}" if cohort else "")
     write_paper_comparison(table, out_dir, header=header)
+
+
+def solve_ratio(rows: pd.DataFrame) -> pd.DataFrame:
+    """One Table IV row: the GA's DC solves per run over the IOC's (the ratio of the means, as the
+    paper's 3124 / 385 = 8.1), from the ``dc_solves`` rows of ``rows`` (one IOC, one GA)."""
+    import pandas as pd
+
+    solves = rows[rows["quantity"] == "dc_solves"].set_index("method")
+    ioc, ga = solves.loc["IOC"], solves.loc["GA"]
+    return pd.DataFrame([{
+        "table": "Table IV", "quantity": "dc_solves_ratio", "method": "GA/IOC", "variable": "",
+        "paper_mean": float(ga["paper_mean"]) / float(ioc["paper_mean"]), "paper_sd": np.nan,
+        "paper_source": ioc["paper_source"], "ours_mean": float(ga["ours_mean"]) / float(ioc["ours_mean"]),
+        "ours_sd": np.nan, "n": int(min(ioc["n"], ga["n"])), "gait": ioc["gait"], "synthetic": bool(ioc["synthetic"]),
+        "note": "ratio of the mean DC solves per run (GA / IOC)", "run": ioc["run"]}])
 
 
 if __name__ == "__main__":
