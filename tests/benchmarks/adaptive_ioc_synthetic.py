@@ -122,6 +122,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         help="cohort participants' result directories (results/adaptive_ioc/<p>: ioc_ones_solution "
                              "and ga_solution .parquet) for the IOC-vs-GA rows")
     parser.add_argument("--cohort-label", default="", help="the run label of the cohort rows")
+    parser.add_argument("--keep-measured", help="an earlier paper_comparison.csv whose measured-subject Table IV "
+                        "rows are kept as they are (instead of --measured, when that run's files are not at hand)")
     parser.add_argument("--label", default="", help="the run label of the paper comparison (config, commit, size)")
     parser.add_argument("--out", default=str(ROOT / "results/benchmarks/adaptive_ioc_synthetic.json"))
     args = parser.parse_args(argv)
@@ -131,7 +133,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         records = [r for path in args.from_json for r in json.loads(Path(path).read_text())]
         if args.paper_comparison:
             write_comparison(records, args.measured, args.paper_comparison, args.label, study, args.cohort,
-                             args.cohort_label)
+                             args.cohort_label, keep_measured=args.keep_measured)
         return records
     settings = settings_of(config, args.n_intervals, args.samples, args.order)
     if args.rule:
@@ -194,11 +196,12 @@ def rerun_medians(records: list[dict]) -> dict[str, dict]:
 
 
 def write_comparison(records: list[dict], measured: list[str], out_dir: str, label: str, study: dict,
-                     cohort: list[str] = (), cohort_label: str = "") -> None:
+                     cohort: list[str] = (), cohort_label: str = "", keep_measured: str | None = None) -> None:
     """The paper comparison (report.paper_comparison) of these SYNTHETIC known-weight runs (one IOC row
     per init and rerun) and the measured IOC solutions, with the paper's per-participant weights for
     Table III; with ``cohort`` also the Table IV rows of those participants' IOC and GA (SYNTHETIC
-    cohort references), labelled ``cohort_label``."""
+    cohort references), labelled ``cohort_label``, and their GA/IOC solve ratio. ``keep_measured``: an
+    earlier paper_comparison.csv whose measured-subject Table IV rows (``synthetic`` False) are kept."""
     import pandas as pd
 
     from gaitflow.io import read_parquet
@@ -226,6 +229,11 @@ def write_comparison(records: list[dict], measured: list[str], out_dir: str, lab
         _, meta = read_parquet(path)
         table.loc[~table["synthetic"] & (table["table"] == "Table IV") & (table["method"] == "IOC"), "note"] = (
             f"IOC status {meta['ioc_status']}, weights {[round(v, 4) for v in meta['weights']]}")
+    if keep_measured:
+        earlier = pd.read_csv(keep_measured, keep_default_na=False, na_values=[""])
+        kept = earlier[(earlier["table"] == "Table IV") & ~earlier["synthetic"].astype(bool)
+                       & ~earlier["gait"].astype(str).str.startswith("SYNTHETIC")]
+        table = pd.concat([table, kept], ignore_index=True)
     if cohort:
         runs = [Path(d) for d in cohort]
         both = comparison_table([d / "ioc_ones_solution.parquet" for d in runs],

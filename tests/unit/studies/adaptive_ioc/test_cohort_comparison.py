@@ -36,7 +36,18 @@ def test_cohort_rows_from_three_participants(tmp_path: Path) -> None:
               "wall_s": 100.0, "true_weights": [0.5] * 4}
     study = {"true_weights": {"p01": [0.1, 0.2, 0.3, 0.4], "p02": [0.2, 0.1, 0.3, 0.5], "p03": [0.3, 0.3, 0.1, 0.2]}}
     out = tmp_path / "out"
-    bench.write_comparison([record], [], str(out), "label", study, _results(tmp_path), "cohort label")
+    # an earlier table: its measured-subject row is kept as it is, its old cohort row (SYNTHETIC) is not
+    earlier = tmp_path / "earlier.csv"
+    pd.DataFrame([{"table": "Table IV", "quantity": "dc_solves", "method": "IOC", "variable": "", "paper_mean": 385,
+                   "paper_sd": 157, "paper_source": "x", "ours_mean": 105, "ours_sd": 0, "n": 1,
+                   "gait": "measured (pipeline)", "synthetic": False, "note": "IOC status max_iterations",
+                   "run": "measured run"},
+                  {"table": "Table IV", "quantity": "dc_solves", "method": "GA", "variable": "", "paper_mean": 3124,
+                   "paper_sd": 941, "paper_source": "x", "ours_mean": 1001, "ours_sd": 0, "n": 1,
+                   "gait": "SYNTHETIC cohort reference (p04)", "synthetic": True, "note": "", "run": "old"}]
+                 ).to_csv(earlier, index=False)
+    bench.write_comparison([record], [], str(out), "label", study, _results(tmp_path), "cohort label",
+                           keep_measured=str(earlier))
     table = pd.read_csv(out / "paper_comparison.csv")
     cohort = table[table["run"] == "cohort label"].set_index(["quantity", "method"])
     ioc, ga = cohort.loc[("dc_solves", "IOC")], cohort.loc[("dc_solves", "GA")]
@@ -52,3 +63,6 @@ def test_cohort_rows_from_three_participants(tmp_path: Path) -> None:
     # the known-weight records' own row stays
     own = table[(table["quantity"] == "dc_solves") & (table["method"] == "IOC") & (table["run"] == "label")]
     assert own["ours_mean"].iloc[0] == 61
+    kept = table[table["run"] == "measured run"]
+    assert len(kept) == 1 and kept["ours_mean"].iloc[0] == 105 and not kept["synthetic"].iloc[0]
+    assert "old" not in set(table["run"])
