@@ -612,9 +612,9 @@ properties:
               upper: {type: number, exclusiveMinimum: 0, default: 4.0}
               seed: {type: integer, default: 0}
               warm_start:
-                enum: [nearest, base]
-                default: nearest
-                description: "where each evaluation's prediction starts warm: the good solution at the nearest weights evaluated so far (nearest), or the prediction at the IOC's initial weights every time (base)"
+                enum: [base, nearest]
+                default: base
+                description: "where each evaluation's prediction starts warm: the prediction at the IOC's initial weights every time (base: the fitness is a function of w alone), or the good solution at the nearest weights evaluated so far (nearest: ~2x cheaper solves, but J_inner's local optimum, hence the fitness, then depends on the evaluation history; docs/adaptive_ioc)"
           bilevel:
             type: object
             additionalProperties: false

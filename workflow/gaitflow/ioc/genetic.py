@@ -5,9 +5,9 @@ The fitness of a weight vector is the caller's (:func:`run_genetic` takes any ``
 :func:`gait_fitness` makes one from a prediction ``predict(w, start, warm)`` and an error function
 with ``rmse_sum`` (the adaptive_ioc study: the sum of the RMSEs of hip, knee and ankle angles (rad)
 and GRF x, y (body weights) between the predicted gait and the reference). Each prediction starts
-warm from a :class:`WarmStartArchive`: the good solution at the weights nearest to w among the base
-and every weight vector evaluated so far (``warm_start="nearest"``), or always the base
-(``"base"``). Every inner solve is counted (a failed solve is retried once cold from the base, and
+warm from a :class:`WarmStartArchive`: always its base (``warm_start="base"``, the default), or
+the good solution at the weights nearest to w among the base and every weight vector evaluated so
+far (``"nearest"``). Every inner solve is counted (a failed solve is retried once cold from the base, and
 both count); a weight vector whose solves fail gets the fitness ``failed_fitness`` and its status
 is recorded.
 """
@@ -112,9 +112,12 @@ def run_genetic(evaluate: Callable[[np.ndarray], Evaluation], *, n_weights: int 
                     time.perf_counter() - begin, best["solution"], stop)
 
 
-#: Where a GA evaluation's prediction starts: ``nearest`` (the archive's good solution at the nearest
-#: weights) or ``base`` (the base solution, w = the IOC's initial weights, every time).
-WARM_START_MODES = ("nearest", "base")
+#: Where a GA evaluation's prediction starts: ``base`` (the base solution, w = the IOC's initial
+#: weights, every time: the fitness is a function of w alone) or ``nearest`` (the archive's good
+#: solution at the nearest weights: at 14 intervals 36 instead of 50 IPOPT iterations per solve over
+#: 30 weight vectors, but J_inner has several local optima and 21 of those 30 solves ended in another
+#: one, up to 3 % apart in J_inner, so the fitness then depends on the evaluation history).
+WARM_START_MODES = ("base", "nearest")
 
 
 class WarmStartArchive:
@@ -150,11 +153,11 @@ class WarmStartArchive:
 
 
 def gait_fitness(predict: Callable[[np.ndarray, Any, bool], Any], errors: Callable[[Any], dict[str, float]],
-                 archive: WarmStartArchive, *, warm_start: str = "nearest",
+                 archive: WarmStartArchive, *, warm_start: str = "base",
                  failed_fitness: float = 1e3) -> Callable[[np.ndarray], Evaluation]:
     """A fitness function from ``predict(w, start, warm) -> InnerResult`` and ``errors(solution) -> dict``
-    with ``rmse_sum``. The solve starts warm from ``archive``'s nearest good solution (``warm_start``
-    ``nearest``; each good solution is added to it) or from its base (``base``); a failure is retried
+    with ``rmse_sum``. The solve starts warm from ``archive``'s base (``warm_start`` ``base``) or its
+    nearest good solution (``nearest``; each good solution is then added to it); a failure is retried
     cold from the base's trajectories; both solves are counted. The log columns ``start`` (the
     archive entry; 0 = the base) and ``start_distance`` say where each solve started."""
     if warm_start not in WARM_START_MODES:

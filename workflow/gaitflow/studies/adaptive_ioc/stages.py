@@ -368,9 +368,9 @@ def run_ga(kind: str, inputs: Mapping[str, str], subject: Mapping[str, Any], set
     inner = WalkingInner(ioc, reference)
     ref_signals = reference_signals(reference, ioc.problem, ioc.task.mass)
     cfg = settings["ga"]
-    # each evaluation starts warm from the good prediction at the nearest weights evaluated so far
-    # (config ga.warm_start: nearest) or from the prediction at w0 every time (base)
-    warm_start = str(cfg.get("warm_start", "nearest"))
+    # each evaluation starts warm from the prediction at w0 (config ga.warm_start: base) or from the
+    # good prediction at the nearest weights evaluated so far (nearest; see gaitflow.ioc.genetic)
+    warm_start = str(cfg.get("warm_start", "base"))
     fitness = gait_fitness(inner.predict, lambda sol: signal_errors(ioc.signals(sol), ref_signals),
                            WarmStartArchive(np.asarray(w0, dtype=float), base), warm_start=warm_start)
     result = run_genetic(fitness, population=int(cfg["population"]), generations=cfg["generations"],
