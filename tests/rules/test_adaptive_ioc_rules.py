@@ -197,8 +197,9 @@ def test_two_iteration_synthetic_ioc_through_the_rule(small_workflow: Workflow) 
 # ---- caching: which jobs an edit reruns (dry runs on a stubbed run of the default target) ---------
 
 
-def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow) -> None:
-    edit_config(stubbed_copy, lambda c: c["studies"]["adaptive_ioc"]["ga"].update(population=12))
+@pytest.mark.parametrize("edit", [{"population": 12}, {"warm_start": "nearest"}])
+def test_editing_the_study_section_reruns_only_its_study_jobs(stubbed_copy: Workflow, edit: dict) -> None:
+    edit_config(stubbed_copy, lambda c: c["studies"]["adaptive_ioc"]["ga"].update(edit))
     jobs = stubbed_copy.scheduled()
     assert jobs_by_study(jobs) == {"adaptive_ioc": {"adaptive_ioc_ga", "adaptive_ioc_report"}}
     assert sorted(w["subject"] for r, w in jobs if r == "adaptive_ioc_ga") == [f"p{i:02d}" for i in range(1, 11)]
