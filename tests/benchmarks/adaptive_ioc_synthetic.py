@@ -24,8 +24,12 @@ import json
 import os
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):  # as the rule scripts
     os.environ.setdefault(_var, "1")
@@ -118,6 +122,8 @@ def main(argv: list[str] | None = None) -> list[dict]:
                         help="cohort participants' result directories (results/adaptive_ioc/<p>: ioc_ones_solution "
                              "and ga_solution .parquet) for the IOC-vs-GA rows")
     parser.add_argument("--cohort-label", default="", help="the run label of the cohort rows")
+    parser.add_argument("--keep-measured", help="an earlier paper_comparison.csv whose measured-subject Table IV "
+                        "rows are kept as they are (instead of --measured, when that run's files are not at hand)")
     parser.add_argument("--label", default="", help="the run label of the paper comparison (config, commit, size)")
     parser.add_argument("--out", default=str(ROOT / "results/benchmarks/adaptive_ioc_synthetic.json"))
     args = parser.parse_args(argv)
@@ -127,7 +133,7 @@ def main(argv: list[str] | None = None) -> list[dict]:
         records = [r for path in args.from_json for r in json.loads(Path(path).read_text())]
         if args.paper_comparison:
             write_comparison(records, args.measured, args.paper_comparison, args.label, study, args.cohort,
-                             args.cohort_label)
+                             args.cohort_label, keep_measured=args.keep_measured)
         return records
     settings = settings_of(config, args.n_intervals, args.samples, args.order)
     if args.rule:
@@ -190,11 +196,12 @@ def rerun_medians(records: list[dict]) -> dict[str, dict]:
 
 
 def write_comparison(records: list[dict], measured: list[str], out_dir: str, label: str, study: dict,
-                     cohort: list[str] = (), cohort_label: str = "") -> None:
+                     cohort: list[str] = (), cohort_label: str = "", keep_measured: str | None = None) -> None:
     """The paper comparison (report.paper_comparison) of these SYNTHETIC known-weight runs (one IOC row
     per init and rerun) and the measured IOC solutions, with the paper's per-participant weights for
     Table III; with ``cohort`` also the Table IV rows of those participants' IOC and GA (SYNTHETIC
-    cohort references), labelled ``cohort_label``."""
+    cohort references), labelled ``cohort_label``, and their GA/IOC solve ratio. ``keep_measured``: an
+    earlier paper_comparison.csv whose measured-subject Table IV rows (``synthetic`` False) are kept."""
     import pandas as pd
 
     from gaitflow.io import read_parquet
@@ -222,6 +229,11 @@ def write_comparison(records: list[dict], measured: list[str], out_dir: str, lab
         _, meta = read_parquet(path)
         table.loc[~table["synthetic"] & (table["table"] == "Table IV") & (table["method"] == "IOC"), "note"] = (
             f"IOC status {meta['ioc_status']}, weights {[round(v, 4) for v in meta['weights']]}")
+    if keep_measured:
+        earlier = pd.read_csv(keep_measured, keep_default_na=False, na_values=[""])
+        kept = earlier[(earlier["table"] == "Table IV") & ~earlier["synthetic"].astype(bool)
+                       & ~earlier["gait"].astype(str).str.startswith("SYNTHETIC")]
+        table = pd.concat([table, kept], ignore_index=True)
     if cohort:
         runs = [Path(d) for d in cohort]
         both = comparison_table([d / "ioc_ones_solution.parquet" for d in runs],
@@ -231,9 +243,24 @@ def write_comparison(records: list[dict], measured: list[str], out_dir: str, lab
         rows = rows[rows["table"] == "Table IV"].copy()
         names = ", ".join(d.name for d in runs)
         rows["gait"] = f"SYNTHETIC cohort reference ({names}; predicted with the paper's weights)"
-        table = pd.concat([table, rows], ignore_index=True)
+        table = pd.concat([table, rows, solve_ratio(rows)], ignore_index=True)
     header = f"Run: {label}" + (f"; cohort rows: {cohort_label}" if cohort else "")
     write_paper_comparison(table, out_dir, header=header)
+
+
+def solve_ratio(rows: pd.DataFrame) -> pd.DataFrame:
+    """One Table IV row: the GA's DC solves per run over the IOC's (the ratio of the means, as the
+    paper's 3124 / 385 = 8.1), from the ``dc_solves`` rows of ``rows`` (one IOC, one GA)."""
+    import pandas as pd
+
+    solves = rows[rows["quantity"] == "dc_solves"].set_index("method")
+    ioc, ga = solves.loc["IOC"], solves.loc["GA"]
+    return pd.DataFrame([{
+        "table": "Table IV", "quantity": "dc_solves_ratio", "method": "GA/IOC", "variable": "",
+        "paper_mean": float(ga["paper_mean"]) / float(ioc["paper_mean"]), "paper_sd": np.nan,
+        "paper_source": ioc["paper_source"], "ours_mean": float(ga["ours_mean"]) / float(ioc["ours_mean"]),
+        "ours_sd": np.nan, "n": int(min(ioc["n"], ga["n"])), "gait": ioc["gait"], "synthetic": bool(ioc["synthetic"]),
+        "note": "ratio of the mean DC solves per run (GA / IOC)", "run": ioc["run"]}])
 
 
 if __name__ == "__main__":

@@ -615,6 +615,10 @@ properties:
               lower: {type: number, minimum: 0, default: 0.0}
               upper: {type: number, exclusiveMinimum: 0, default: 4.0}
               seed: {type: integer, default: 0}
+              warm_start:
+                enum: [base, nearest]
+                default: base
+                description: "where each evaluation's prediction starts warm: the prediction at the IOC's initial weights every time (base: the fitness is a function of w alone), or the good solution at the nearest weights evaluated so far (nearest: ~2x cheaper solves, but J_inner's local optimum, hence the fitness, then depends on the evaluation history; docs/adaptive_ioc)"
           bilevel:
             type: object
             additionalProperties: false
