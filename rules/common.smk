@@ -294,6 +294,17 @@ def tf_solve_settings(wildcards):
     return tf_pick(TF_SUBJECT_SOLVE_KEYS, crutch_trial=False)
 
 
+def tf_solve_mem_mb(wildcards):
+    """A solve job's peak memory (MB), for Snakemake's scheduling (``--resources mem_mb=...``) and
+    the cluster. The NLP's build dominates it. Measured at the paper window (93 intervals, max_rss
+    of the job benchmarks, 2026-12-18): first-order formulations 4.8-7.2 GB, second order (minimum
+    jerk, D2) 15.4 GB. The quick preset's 8 intervals stay under 1 GB."""
+    n = config["studies"]["tracking_formulations"]["n_intervals"]
+    if n != "data" and int(n) <= 20:
+        return 4000
+    return 16000 if wildcards.formulation.endswith("2") else 8000
+
+
 def tf_crutch_trial_settings(wildcards):
     return tf_pick(TF_CRUTCH_TRIAL_KEYS, crutch_trial=True)
 

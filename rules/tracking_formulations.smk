@@ -47,7 +47,7 @@ rule tracking_formulations_solve:
         "benchmarks/tracking_formulations/solve/{trial}/{formulation}.tsv"
     threads: 1
     resources:
-        mem_mb=4000,
+        mem_mb=tf_solve_mem_mb,
         runtime=240,
     script:
         "../workflow/scripts/tracking_formulations_solve.py"

@@ -35,7 +35,7 @@ set-resources:
   track_3d: {mem_mb: 12000, runtime: 30}
   # tracking_formulations
   tracking_formulations_crutch_trial: {mem_mb: 8000, runtime: 60}
-  tracking_formulations_solve: {mem_mb: 7000, runtime: 240}
+  tracking_formulations_solve: {mem_mb: 20000, runtime: 240}  # 15.4 GB peak: D2's build at the paper window
   tracking_formulations_table: {mem_mb: 1000, runtime: 10}
   tracking_formulations_paper_comparison: {mem_mb: 1000, runtime: 10}
   # force_sharing

@@ -44,7 +44,7 @@ def test_every_job_rule_has_its_own_slurm_resources() -> None:
     assert set(per_rule) == rules, (set(per_rule) ^ rules)
     for rule, res in per_rule.items():
         assert set(res) == {"mem_mb", "runtime"}, rule
-        assert 500 <= res["mem_mb"] <= 16000 and 5 <= res["runtime"] <= 24 * 60, (rule, res)
+        assert 500 <= res["mem_mb"] <= 32000 and 5 <= res["runtime"] <= 24 * 60, (rule, res)
     assert cfg["executor"] == "slurm" and {"slurm_partition", "slurm_account", "cpus_per_task"} <= set(
         cfg["default-resources"])
     # groups: only the short per-subject stages, never a solver rule
