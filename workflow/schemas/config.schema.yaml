@@ -618,7 +618,7 @@ properties:
               warm_start:
                 enum: [base, nearest]
                 default: base
-                description: "where each evaluation's prediction starts warm: the prediction at the IOC's initial weights every time (base: the fitness is a function of w alone), or the good solution at the nearest weights evaluated so far (nearest: ~2x cheaper solves, but J_inner's local optimum, hence the fitness, then depends on the evaluation history; docs/adaptive_ioc)"
+                description: "where each evaluation's prediction starts warm: the prediction at the IOC's initial weights every time (base: the fitness is a function of w alone), or the good solution at the nearest weights evaluated so far (nearest: ~1.5x cheaper solves at 14 intervals, 1.38 s against 2.07 s, but J_inner's local optimum, hence the fitness, then depends on the evaluation history; docs/adaptive_ioc)"
           bilevel:
             type: object
             additionalProperties: false

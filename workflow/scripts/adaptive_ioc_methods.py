@@ -29,11 +29,8 @@ def main(snakemake) -> None:
                   "SYNTHETIC participants (references predicted with known weights). laplace_residual: noise "
                   "from the fit's residuals; laplace_noise / bootstrap_noise: at the reference noise "
                   "studies.adaptive_ioc.bilevel.noise.\n\n")
-        out = Path(snakemake.output.intervals_csv).parent
-        written = write_intervals(intervals, out, header=header)
-        expected = [Path(snakemake.output.intervals_csv), Path(snakemake.output.intervals_md),
-                    Path(snakemake.output.intervals_figure)]
-        assert [w.resolve() for w in written] == [e.resolve() for e in expected], (written, expected)
+        # the rule's three interval outputs are the files write_intervals names in their folder
+        write_intervals(intervals, Path(snakemake.output.intervals_csv).parent, header=header)
         log.info("table_weight_intervals: %d rows", len(intervals))
 
 

@@ -167,7 +167,7 @@ def run_track_3d(model_path: str | Path, contact_files: list[str | Path], ik_pat
     problem = build_track_3d(data.model, data.contacts, n_intervals=n, final_time=data.final_time,
                              residual_force=float(settings["residual_force_n"]),
                              residual_moment=float(settings["residual_moment_nm"]),
-                             compiled=bool(settings.get("compile", True)))
+                             compiled=None if settings.get("compile", True) else False)
     build_s = time.perf_counter() - clock
     table, report = _solve_tracking(problem, reference, settings, build_s,
                                     pelvis_residual_max=lambda sol: float(np.abs(sol.controls["residual"]).max()))
